@@ -20,8 +20,9 @@ install: $(STAMP)
 
 # The main job: the hoverfly case (cases/hoverfly.toml) through the whole
 # pipeline (trim, 28-point series, fits, derivatives, linear analysis) with
-# the CFD on grid level $(LEVEL), MPI on $(NP) ranks with one numba thread
-# each (mpiexec from the mpich wheel in .venv/bin), then the report.
+# the CFD on grid level $(LEVEL), MPI on $(NP) ranks (mpiexec from the mpich
+# wheel in .venv/bin; the evaluations running at once share the machine's
+# numba threads, so a lone trim step uses all cores), then the report.
 # Writes results/hoverfly-cfd-$(LEVEL).h5 (the CFD run files with their
 # checkpoints in results/hoverfly-cfd-$(LEVEL).runs/) and
 # results/hoverfly-cfd-$(LEVEL)-report/report.md with its figures.  Run it
@@ -31,7 +32,7 @@ NP    ?= 2
 RESULTS := results/hoverfly-cfd-$(LEVEL).h5
 
 run: install
-	NUMBA_NUM_THREADS=1 $(BIN)/mpiexec -n $(NP) $(BIN)/derivs run cases/hoverfly.toml --aero cfd --level $(LEVEL) --out $(RESULTS)
+	$(BIN)/mpiexec -n $(NP) $(BIN)/derivs run cases/hoverfly.toml --aero cfd --level $(LEVEL) --out $(RESULTS)
 	$(BIN)/derivs report $(RESULTS)
 
 test: install

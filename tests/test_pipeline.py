@@ -230,10 +230,14 @@ def test_mpi_gives_the_serial_derivatives(hoverfly_case, tmp_path, default_run):
     proc = subprocess.run(
         [str(mpiexec), "-n", "2", str(BIN / "derivs"), "run", hoverfly_case.source,
          "--aero", "analytic", "--out", str(out), "--json"],
-        capture_output=True, text=True, timeout=120)
+        capture_output=True, text=True, timeout=120,
+        env=dict(os.environ, NUMBA_NUM_THREADS="2"))
     assert proc.returncode == 0, proc.stderr
     parallel = json.loads(proc.stdout)  # one summary: only rank 0 prints
     assert re.search(r"done: series .*rank 1\)", proc.stderr)  # rank 1 did evaluate
+    # the lone base point of the trim gets both threads, rank 0 in a batch one
+    assert re.search(r"\] trim at [^\n]*: rank 1, 2 thread\(s\)", proc.stderr), proc.stderr
+    assert re.search(r"\] series [^\n]*: rank 0, 1 thread\(s\)", proc.stderr)
     serial = default_run[1]
     for table in ("stability", "control"):
         for name, v in getattr(serial.derivatives, table).items():
@@ -241,6 +245,21 @@ def test_mpi_gives_the_serial_derivatives(hoverfly_case, tmp_path, default_run):
     with h5py.File(out, "r") as f:
         with h5py.File(serial.out, "r") as g:
             assert set(f["runs"]) == set(g["runs"])
+
+
+@pytest.mark.parametrize("running, queued, ranks, expected", [
+    (0, 0, 2, 4),   # lone evaluation: the whole pool
+    (0, 27, 2, 2),  # full batch on 2 ranks: half each
+    (1, 0, 2, 2),   # the last point while another runs
+    (0, 1, 4, 2),   # two at once on four ranks
+    (3, 5, 4, 1),   # full batch on four ranks
+    (0, 9, 8, 1),   # more ranks than threads: never zero
+])
+def test_evaluation_threads_split_the_pool(running, queued, ranks, expected):
+    from derivs.pipeline import evaluation_threads
+
+    pool = 4 if ranks < 8 else 2
+    assert evaluation_threads(pool, running, queued, ranks) == expected
 
 
 # ------------------------------------------------------------ where the trim starts

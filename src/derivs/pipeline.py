@@ -49,6 +49,7 @@ __all__ = [
     "PipelineError",
     "run_pipeline",
     "mpi_world",
+    "evaluation_threads",
     "default_output",
     "Progress",
     "trim_start",
@@ -183,6 +184,27 @@ class SerialExecutor:
         """Nothing to release."""
 
 
+def evaluation_threads(pool: int, running: int, queued: int, ranks: int) -> int:
+    """Numba threads for an evaluation about to start.
+
+    ``running`` evaluations are under way, this one starts and ``queued``
+    wait; ``ranks`` processes share ``pool`` threads (``NUMBA_NUM_THREADS``,
+    the same on every rank).  The evaluations that will run at once split the
+    pool: a lone evaluation (a trim step, the last point of a batch) gets all
+    of it, a full batch one thread per rank.  The count is fixed when the
+    evaluation starts.  Ranks on several machines count as sharing one, which
+    never oversubscribes a machine and may leave threads idle.
+    """
+    at_once = min(ranks, running + 1 + queued)
+    return max(1, pool // at_once)
+
+
+def _set_threads(n: int) -> None:
+    import numba
+
+    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+
+
 class MPIExecutor:
     """Spreads the points of a batch over the ranks of ``comm``.
 
@@ -190,7 +212,8 @@ class MPIExecutor:
     other ranks, which run :meth:`serve`, and evaluates points itself in
     between; while its own evaluation runs it collects the others' results
     whenever the model reports progress.  Results come back to rank 0, which
-    passes them to ``on_done`` (the store) as they arrive.
+    passes them to ``on_done`` (the store) as they arrive.  Each evaluation
+    runs on :func:`evaluation_threads` numba threads.
     """
 
     def __init__(self, comm: Any, model: AeroModel, log: Log) -> None:
@@ -210,7 +233,8 @@ class MPIExecutor:
             task = comm.recv(source=0, tag=_TAG_TASK)
             if task is None:
                 return
-            point, label, restart = task
+            point, label, restart, threads = task
+            _set_threads(threads)
             t0 = time.monotonic()
             try:
                 result = self.model.evaluate(
@@ -231,13 +255,21 @@ class MPIExecutor:
         busy: dict[int, str] = {}
         errors: list[str] = []
         status = MPI.Status()
+        import numba
+
+        pool = numba.config.NUMBA_NUM_THREADS
+
+        def threads(running: int) -> int:
+            return evaluation_threads(pool, running, len(queue), self.size)
 
         def dispatch() -> None:
             while idle and queue and not errors:
                 rank = idle.pop()
                 point, label = queue.popleft()
-                self.comm.send((point, label, restart_for(point)), dest=rank, tag=_TAG_TASK)
+                n = threads(len(busy))
+                self.comm.send((point, label, restart_for(point), n), dest=rank, tag=_TAG_TASK)
                 busy[rank] = label
+                self.log(f"[derivs] {label}: rank {rank}, {n} thread(s)")
 
         def collect() -> None:
             while self.comm.Iprobe(source=MPI.ANY_SOURCE, tag=_TAG_RESULT, status=status):
@@ -263,6 +295,9 @@ class MPIExecutor:
                 collect()
                 if queue and not errors:
                     point, label = queue.popleft()
+                    n = threads(len(busy))
+                    _set_threads(n)
+                    self.log(f"[derivs] {label}: rank 0, {n} thread(s)")
                     t0 = time.monotonic()
                     result = self.model.evaluate(point, restart_for(point),
                                                  progress=own_progress(label))
