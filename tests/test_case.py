@@ -71,3 +71,36 @@ def test_with_values_validates(hoverfly_case):
     assert c["controls"]["delta_alpha1_deg"] == 2.0
     with pytest.raises(ConfigError, match=r"kinematics\.alpha_d_deg with the controls gives -25"):
         hoverfly_case.with_values(controls={"delta_alpha2_deg": -58.0})
+
+
+def test_a_case_extends_another(repo_root, hoverfly_case):
+    """cases/hoverfly-3point.toml: hoverfly.toml's tables, its own [case] and
+    [series]; the resolved text stands alone."""
+    variant = load_case(repo_root / "cases" / "hoverfly-3point.toml")
+    assert variant.name == "hoverfly-3point"
+    assert variant["case"]["extends"] == "hoverfly.toml"
+    for t, v in hoverfly_case.tables.items():
+        if t not in ("case", "series"):
+            assert variant[t] == v, t
+    assert variant["series"]["fit_order"] == 1
+    assert variant["series"]["w_plus"] == [-0.1, 0.1]
+    again = case_from_text(variant.resolved_text(), "/nowhere/resolved.toml")
+    assert "extends" not in variant.resolved_text()
+    assert {t: v for t, v in again.tables.items() if t != "case"} == {
+        t: v for t, v in variant.tables.items() if t != "case"}
+
+
+def test_extends_errors_name_both_files(tmp_path, text):
+    (tmp_path / "base.toml").write_text(_edit(text, "mass_mg = 27.3", "mass_mg = -1.0"))
+    child = tmp_path / "child.toml"
+    child.write_text('[case]\nname = "child"\nextends = "base.toml"\n')
+    with pytest.raises(ConfigError, match=r"child\.toml: case\.extends = 'base\.toml': .*"
+                                          r"base\.toml: insect\.mass_mg = -1\.0"):
+        load_case(child)
+    child.write_text('[case]\nname = "child"\nextends = "missing.toml"\n')
+    with pytest.raises(ConfigError, match=r"child\.toml: case\.extends = 'missing\.toml': "
+                                          r".*missing\.toml: file not found"):
+        load_case(child)
+    child.write_text('[case]\nname = "child"\nextends = "child.toml"\n')
+    with pytest.raises(ConfigError, match="leads back to itself"):
+        load_case(child)

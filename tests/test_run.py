@@ -113,7 +113,7 @@ def test_restart_of_a_finished_run_adds_nothing(case, tmp_path):
 def test_restart_may_change_run_control_keys(case, tmp_path):
     run(case, cycles=1, out=tmp_path / "a.h5")
     longer = case.with_values(cfd={"max_cycles": 3, "min_cycles": 3},
-                              case={"description": "other words"})
+                              case={"name": "other", "description": "other words"})
     assert len(run(longer, restart=tmp_path / "a.h5").cycle_CV) == 3
 
 

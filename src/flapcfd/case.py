@@ -28,6 +28,11 @@ CASE_SCHEMA: dict[str, Table] = {
         {
             "name": F("str", "short name of the case, used in file names and reports"),
             "description": F("str", "free text", default=""),
+            "extends": F(
+                "str", "another case file (path relative to this one) to start from: "
+                "its tables, replaced key by key by this file's (e.g. a variant with "
+                "another [series]); '' for none", default="",
+            ),
         },
     ),
     "insect": Table(
@@ -263,8 +268,10 @@ class Case:
         return reference_quantities(self.tables)
 
     def resolved_text(self) -> str:
-        """The case as TOML with every default written out (for provenance)."""
+        """The case as TOML with every default written out (for provenance);
+        self-contained: the tables of a case it extends are written out too."""
         flat = {k: v for k, v in self.tables.items() if k not in DERIVS_TABLES}
+        flat["case"] = {k: v for k, v in flat["case"].items() if k != "extends"}
         text = dump_toml(flat)
         for t in DERIVS_TABLES:  # kept verbatim from the original file
             if t in self.tables:
@@ -351,9 +358,38 @@ def _check_consistency(t: dict[str, dict[str, Any]], source: str) -> None:
         raise ConfigError(f"{source}: cfd.min_cycles = {cfd['min_cycles']} > cfd.max_cycles")
 
 
+def _extend(doc: dict, source: str, seen: frozenset[Path] = frozenset()) -> dict:
+    """``doc`` on top of the case file its ``case.extends`` names (recursively):
+    the base's tables with this document's keys replacing theirs."""
+    ext = doc.get("case", {}).get("extends", "") if isinstance(doc.get("case"), dict) else ""
+    if not ext:
+        return doc
+    if not isinstance(ext, str):
+        raise ConfigError(f"{source}: case.extends must be a string (a case file), not {ext!r}")
+    path = (Path(source).parent / ext).resolve()
+    if path in seen:
+        raise ConfigError(f"{source}: case.extends = {ext!r} leads back to itself")
+    try:
+        base = _extend(read_toml(path)[0], str(path), seen | {path})
+        # the base must be a whole case: its errors then name its own file
+        _check_consistency(validate(base, CASE_SCHEMA, str(path), passthrough=DERIVS_TABLES),
+                           str(path))
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: case.extends = {ext!r}: {exc}") from None
+    merged = {t: dict(v) if isinstance(v, dict) else v for t, v in base.items()}
+    for t, v in doc.items():
+        if isinstance(v, dict) and isinstance(merged.get(t), dict):
+            merged[t].update(v)
+        else:
+            merged[t] = v
+    return merged
+
+
 def case_from_text(text: str, source: str = "<case>") -> Case:
-    """Validate a case given as TOML text (``source`` names it in errors)."""
-    tables = validate(parse_toml(text, source), CASE_SCHEMA, source, passthrough=DERIVS_TABLES)
+    """Validate a case given as TOML text (``source`` names it in errors; a
+    relative ``case.extends`` is taken from the folder of ``source``)."""
+    doc = _extend(parse_toml(text, source), source, frozenset({Path(source).resolve()}))
+    tables = validate(doc, CASE_SCHEMA, source, passthrough=DERIVS_TABLES)
     _check_consistency(tables, source)
     return Case(tables=tables, source=source, text=text)
 

@@ -60,9 +60,8 @@ __all__ = [
 ProgressFn = Callable[[str], Any]
 
 #: Case keys that steer a run without changing the flow it computes: a
-#: restart may change them.
+#: restart may change them (and the [case] table, which only names the case).
 RUN_CONTROL_KEYS = {
-    ("case", "description"),
     ("cfd", "max_cycles"),
     ("cfd", "min_cycles"),
     ("cfd", "periodic_tolerance"),
@@ -210,7 +209,10 @@ def _differences(here: dict, there: dict, keys: Sequence[tuple[str, str]]) -> li
 
 
 def _physics_keys(tables: dict) -> list[tuple[str, str]]:
-    keys = {(t, k) for t, vals in tables.items() if t not in DERIVS_TABLES for k in vals}
+    """The keys a restart must match: all but the derivs tables, [case] (names
+    and text) and the run controls."""
+    keys = {(t, k) for t, vals in tables.items() if t not in DERIVS_TABLES and t != "case"
+            for k in vals}
     return sorted(keys - RUN_CONTROL_KEYS)
 
 
