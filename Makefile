@@ -1,6 +1,7 @@
 # Two commands do everything on a fresh machine (see README):
 #   make run    install into .venv, then run the main job on a small grid
-#               (LEVEL=smoke, NP=2; e.g. make run LEVEL=coarse NP=4)
+#               (LEVEL=smoke, NP=2, CASE=cases/hoverfly.toml; e.g.
+#               make run LEVEL=coarse NP=4)
 #   make test   install into .venv, then run the test suite
 PYTHON ?= python3
 VENV   := .venv
@@ -26,13 +27,16 @@ install: $(STAMP)
 # Writes results/hoverfly-cfd-$(LEVEL).h5 (the CFD run files with their
 # checkpoints in results/hoverfly-cfd-$(LEVEL).runs/) and
 # results/hoverfly-cfd-$(LEVEL)-report/report.md with its figures.  Run it
-# again after an interruption: finished runs are reused.
-LEVEL ?= smoke
-NP    ?= 2
-RESULTS := results/hoverfly-cfd-$(LEVEL).h5
+# again after an interruption: finished runs are reused.  CASE= runs another
+# case file (e.g. cases/hoverfly-3point.toml, half the series runs) and
+# RESULTS= names another results file.
+CASE    ?= cases/hoverfly.toml
+LEVEL   ?= smoke
+NP      ?= 2
+RESULTS ?= results/$(basename $(notdir $(CASE)))-cfd-$(LEVEL).h5
 
 run: install
-	$(BIN)/mpiexec -n $(NP) $(BIN)/derivs run cases/hoverfly.toml --aero cfd --level $(LEVEL) --out $(RESULTS)
+	$(BIN)/mpiexec -n $(NP) $(BIN)/derivs run $(CASE) --aero cfd --level $(LEVEL) --out $(RESULTS)
 	$(BIN)/derivs report $(RESULTS)
 
 test: install
