@@ -81,3 +81,21 @@ def test_pipeline_elapsed_from_the_log(tmp_path):
                    "[derivs] evaluation 33/33 done: y (2.0 s, rank 1); 0 left, elapsed 0:14:50\n"
                    "[derivs] done: 33 evaluated\n")
     assert pipeline_elapsed(log) == 890.0
+
+
+def test_runs_of_another_case_in_the_store_are_not_counted(hoverfly_case, repo_root, results,
+                                                          tmp_path):
+    """The 3-point case on a copy of the 28-point file: its section counts the
+    runs it used, and says how many more the file holds."""
+    from flapcfd.case import load_case
+
+    variant = derivs_case(load_case(repo_root / "cases" / "hoverfly-3point.toml"))
+    copy = tmp_path / "three.h5"
+    copy.write_bytes(results.out.read_bytes())
+    three = run_pipeline(variant, AnalyticAero(variant.case), copy, log=lambda _: None)
+    assert three.n_evaluated == 0  # every point was in the store
+    text = pipeline_section(copy, title="T", command="derivs run")
+    n_used = results.n_evaluated - 14
+    assert f"{n_used} evaluations, {n_used} periodic" in text
+    assert "the file holds 14 more stored runs (another case's), not used" in text
+    assert "series of u 2, w 2, q 2" in text and "fit order 1" in text

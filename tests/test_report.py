@@ -86,3 +86,15 @@ def test_another_results_file_is_named_by_its_model(results, tmp_path):
     assert "from the analytic derivatives" in text
     mu = results.derivatives.stability["Mu"]
     assert f"| {mu:+.2f} | 1.000 |" in text
+
+
+def test_a_case_that_extends_another_takes_its_published_set(repo_root, tmp_path):
+    from derivs.report import published_set_for
+
+    cases = repo_root / "cases"
+    pub = cases / "hoverfly-published-derivatives.toml"
+    assert published_set_for(str(cases / "hoverfly.toml"), "hoverfly") == pub
+    assert published_set_for(str(cases / "hoverfly-3point.toml"), "hoverfly-3point") == pub
+    lone = tmp_path / "lone.toml"
+    lone.write_text((cases / "hoverfly.toml").read_text().replace('"hoverfly"', '"lone"'))
+    assert published_set_for(str(lone), "lone") is None

@@ -174,7 +174,11 @@ def pipeline_section(results: str | Path, *, title: str, command: str,
                 where.setdefault(key, f"series {var} {shown}")
         runs = []
         cycle_walls: list[float] = []
+        unused = 0  # stored runs this pipeline did not use (another case's)
         for key, g in f["runs"].items():
+            if key not in where:
+                unused += 1
+                continue
             meta = g["meta"]
             if "wall_s" in meta and "steps_per_cycle" in meta.attrs:
                 w, n = meta["wall_s"][()], int(meta.attrs["steps_per_cycle"])
@@ -268,6 +272,8 @@ def pipeline_section(results: str | Path, *, title: str, command: str,
         f"{n_runs} evaluations, {n_periodic} periodic"
         + (f" (change of the cycle means over the last cycle below "
            f"{cfd['periodic_tolerance']})" if "periodic_tolerance" in cfd else "")
+        + (f"; the file holds {unused} more stored runs (another case's), not used"
+           if unused else "")
         + f"; cycles per evaluation {min(cycles)}–"
         f"{max(cycles)} (total {sum(cycles)}); wall time per evaluation "
         f"{min(walls):.0f}–{max(walls):.0f} s (total {sum(walls):.0f} s over the ranks)"

@@ -18,7 +18,7 @@ import h5py
 import numpy as np
 from matplotlib.figure import Figure
 
-from flapcfd.case import case_from_text
+from flapcfd.case import case_from_text, load_case
 from flapcfd.config import ConfigError
 from flapcfd.provenance import h5_text
 
@@ -49,9 +49,23 @@ def default_report_dir(results: str | Path) -> Path:
 
 def published_set_for(case_source: str, case_name: str) -> Path | None:
     """``<case folder>/<case name>-published-derivatives.toml`` if it exists:
-    the convention by which a case's published derivatives are found."""
-    path = Path(case_source).parent / f"{case_name}-published-derivatives.toml"
-    return path if path.is_file() else None
+    the convention by which a case's published derivatives are found.  A case
+    without one that extends another (``[case] extends``) takes its base's."""
+    source = Path(case_source)
+    path = source.parent / f"{case_name}-published-derivatives.toml"
+    if path.is_file():
+        return path
+    try:
+        ext = load_case(source)["case"]["extends"] if source.is_file() else ""
+    except ConfigError:
+        return None
+    if not ext:
+        return None
+    base = source.parent / ext
+    try:
+        return published_set_for(str(base), load_case(base).name)
+    except ConfigError:
+        return None
 
 
 # ---------------------------------------------------------------------------
