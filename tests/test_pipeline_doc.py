@@ -99,3 +99,14 @@ def test_runs_of_another_case_in_the_store_are_not_counted(hoverfly_case, repo_r
     assert f"{n_used} evaluations, {n_used} periodic" in text
     assert "the file holds 14 more stored runs (another case's), not used" in text
     assert "series of u 2, w 2, q 2" in text and "fit order 1" in text
+    # the 28-point file beside it: equilibrium, derivatives and eigenvalues
+    text = pipeline_section(copy, title="T", command="derivs run",
+                            compare=((results.out, "28-point"),))
+    ad = f"{results.equilibrium.summary()['alpha_d']:.3f}"
+    assert f"| αd (deg) | {ad} | 33 | {ad} |" in text
+    assert "| mode | this run | kind | 28-point | published | kind |" in text
+    lam = results.analysis.modes[0].eigenvalue
+    z = re.escape(f"{lam.real:+.4f} {lam.imag:+.4f}i")
+    assert re.search(rf"\| λ1 \| [^|]+ \| [^|]+ \| {z} \| \+0\.0744 \+0\.1444i \|", text)
+    assert "| derivative | this run | published | ratio | fit residual (RMS) | std. error " \
+           "| 28-point | difference |" in text

@@ -97,20 +97,24 @@ def _opt(v: float | None) -> str:
     return "—" if v is None else f"{v:.1f}"
 
 
-def _mode_rows(analysis: LinearAnalysis, published: LinearAnalysis) -> list[list[str]]:
-    ref = list(published.modes)
+def _mode_rows(analysis: LinearAnalysis, published: LinearAnalysis,
+               others: tuple[LinearAnalysis, ...] = ()) -> list[list[str]]:
+    """Each mode of ``analysis`` beside the nearest one of ``published``
+    (eigenvalue and kind) and the nearest eigenvalue of each of ``others``."""
+    refs = [list(a.modes) for a in (*others, published)]
     rows = []
-    for mode in analysis.modes:  # pair each mode with the nearest published one
-        j = int(np.argmin([abs(mode.eigenvalue - p.eigenvalue) for p in ref]))
-        p = ref.pop(j)
+    for mode in analysis.modes:  # pair each mode with the nearest one of each
+        near = [ref.pop(int(np.argmin([abs(mode.eigenvalue - p.eigenvalue) for p in ref])))
+                for ref in refs]
         cells = []
-        for m in (mode, p):
+        for m in (mode, near[-1]):
             t = (f"doubles in {_opt(m.time_to_double)}" if m.time_to_double is not None
                  else f"halves in {_opt(m.time_to_half)}")
             period = f", period {_opt(m.period)}" if m.period is not None else ""
             cells += [_z(m.eigenvalue),
                       f"{m.kind}, {'stable' if m.stable else 'unstable'}; {t}{period}"]
-        rows.append([f"λ{mode.index}", *cells])
+        rows.append([f"λ{mode.index}", *cells[:2], *(_z(m.eigenvalue) for m in near[:-1]),
+                     *cells[2:]])
     return rows
 
 
@@ -141,9 +145,9 @@ def pipeline_section(results: str | Path, *, title: str, command: str,
     note
         A paragraph placed under the heading.
     compare
-        Other results files, each with a column heading: their derivatives
-        are added to the tables (with one, also the difference, this run
-        minus it).
+        Other results files, each with a column heading: their equilibrium,
+        derivatives and eigenvalues are added to the tables (with one, also
+        the difference of the derivatives, this run minus it).
     figures
         Image links (relative to the document) shown after the derivatives.
     pipeline_s
@@ -199,9 +203,14 @@ def pipeline_section(results: str | Path, *, title: str, command: str,
         head = ["derivative", "this run", "published", "ratio", "fit residual (RMS)",
                 "std. error"]
         others: list[dict[str, float]] = []
+        other_eq: list[dict[str, float]] = []  # equilibrium angles (rad) by name
+        other_analyses: list[LinearAnalysis] = []
         for path, label in compare:
             with h5py.File(path, "r") as g:
                 oset = DerivativeSet.read_h5(g["derivatives"], source=str(path))
+                other_eq.append({k: float(g["equilibrium"].attrs[k])
+                                 for k in PUBLISHED_EQUILIBRIUM_DEG})
+                other_analyses.append(LinearAnalysis.read_h5(g["linear"]))
             others.append({**oset.stability, **(oset.control or {})})
             head.append(label)
         if len(compare) == 1:
@@ -224,9 +233,11 @@ def pipeline_section(results: str | Path, *, title: str, command: str,
     level = settings.get("level", "?")
     cfd = settings.get("case", {}).get("cfd", {})
     eq_rows = [[label, f"{math.degrees(float(a[name])):.3f}",
-                f"{PUBLISHED_EQUILIBRIUM_DEG[name]:g}"]
+                f"{PUBLISHED_EQUILIBRIUM_DEG[name]:g}",
+                *(f"{math.degrees(o[name]):.3f}" for o in other_eq)]
                for label, name in (("αd (deg)", "alpha_d"), ("αu (deg)", "alpha_u"),
                                    ("φ̄ (deg)", "phi_bar"))]
+    labels = [label for _, label in compare]
     n_runs = len(runs)
     n_periodic = sum(r[2] for r in runs)
     cycles = [r[1] for r in runs]
@@ -249,7 +260,7 @@ def pipeline_section(results: str | Path, *, title: str, command: str,
         + ", ".join(f"{v} {n}" for v, n in series_sizes.items())
         + f" points about it, fit order {fit_order}.",
         "### Equilibrium",
-        _md_table(["", "this run", "published"], eq_rows),
+        _md_table(["", "this run", "published", *labels], eq_rows),
         f"Residuals X̄⁺ = {res[0]:+.2e}, Z̄⁺ + W⁺ = {res[1]:+.2e}, M̄⁺ = {res[2]:+.2e} "
         f"(tolerance {float(a['tolerance']):g}, W⁺ = {float(a['W_plus']):.4f}); "
         + ("converged." if bool(a["converged"]) else "**not converged**."),
@@ -266,7 +277,8 @@ def pipeline_section(results: str | Path, *, title: str, command: str,
         "Per wing beat; times in wing beats. 'Published' is the analysis of the published "
         "derivatives (SPEC §10: 0.074 ± 0.144i, −0.171, −0.020); each mode is set beside "
         "the nearest published one.",
-        _md_table(["mode", "this run", "kind", "published", "kind"], _mode_rows(analysis, pub_analysis)),
+        _md_table(["mode", "this run", "kind", *labels, "published", "kind"],
+                  _mode_rows(analysis, pub_analysis, tuple(other_analyses))),
         f"The open-loop hover of this run is {verdict}.",
         "### Runs and time",
         f"{n_runs} evaluations, {n_periodic} periodic"
@@ -316,8 +328,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--commit", default=None, help="commit the job ran at")
     p.add_argument("--published", default=None, help="published derivative set")
     p.add_argument("--compare", nargs=2, metavar=("FILE", "LABEL"), action="append",
-                   default=[], help="another results file whose derivatives are set beside, "
-                   "under LABEL; repeatable")
+                   default=[], help="another results file whose equilibrium, derivatives and "
+                   "eigenvalues are set beside, under LABEL; repeatable")
     p.add_argument("--figure", action="append", default=[], help="image link (relative to "
                    "the document) shown after the derivatives; repeatable")
     p.add_argument("--note-file", default=None, help="paragraph(s) to put under the heading")
