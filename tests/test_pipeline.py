@@ -247,18 +247,17 @@ def test_mpi_gives_the_serial_derivatives(hoverfly_case, tmp_path, default_run):
             assert set(f["runs"]) == set(g["runs"])
 
 
-@pytest.mark.parametrize("running, queued, ranks, expected", [
-    (0, 0, 2, 4),   # lone evaluation: the whole pool
-    (0, 27, 2, 2),  # full batch on 2 ranks: half each
-    (1, 0, 2, 2),   # the last point while another runs
-    (0, 1, 4, 2),   # two at once on four ranks
-    (3, 5, 4, 1),   # full batch on four ranks
-    (0, 9, 8, 1),   # more ranks than threads: never zero
+@pytest.mark.parametrize("pool, running, queued, ranks, expected", [
+    (4, 0, 0, 2, 4),   # lone evaluation: the whole pool
+    (4, 0, 27, 2, 2),  # full batch on 2 ranks: half each
+    (4, 1, 0, 2, 2),   # the last point while another runs
+    (4, 0, 1, 4, 2),   # two at once on four ranks
+    (4, 3, 5, 4, 1),   # full batch on four ranks
+    (2, 0, 9, 8, 1),   # more ranks than threads: never zero
 ])
-def test_evaluation_threads_split_the_pool(running, queued, ranks, expected):
+def test_evaluation_threads_split_the_pool(pool, running, queued, ranks, expected):
     from derivs.pipeline import evaluation_threads
 
-    pool = 4 if ranks < 8 else 2
     assert evaluation_threads(pool, running, queued, ranks) == expected
 
 

@@ -101,20 +101,19 @@ def _mode_rows(analysis: LinearAnalysis, published: LinearAnalysis,
                others: tuple[LinearAnalysis, ...] = ()) -> list[list[str]]:
     """Each mode of ``analysis`` beside the nearest one of ``published``
     (eigenvalue and kind) and the nearest eigenvalue of each of ``others``."""
+    def kind(m) -> str:
+        t = (f"doubles in {_opt(m.time_to_double)}" if m.time_to_double is not None
+             else f"halves in {_opt(m.time_to_half)}")
+        period = f", period {_opt(m.period)}" if m.period is not None else ""
+        return f"{m.kind}, {'stable' if m.stable else 'unstable'}; {t}{period}"
+
     refs = [list(a.modes) for a in (*others, published)]
     rows = []
     for mode in analysis.modes:  # pair each mode with the nearest one of each
-        near = [ref.pop(int(np.argmin([abs(mode.eigenvalue - p.eigenvalue) for p in ref])))
-                for ref in refs]
-        cells = []
-        for m in (mode, near[-1]):
-            t = (f"doubles in {_opt(m.time_to_double)}" if m.time_to_double is not None
-                 else f"halves in {_opt(m.time_to_half)}")
-            period = f", period {_opt(m.period)}" if m.period is not None else ""
-            cells += [_z(m.eigenvalue),
-                      f"{m.kind}, {'stable' if m.stable else 'unstable'}; {t}{period}"]
-        rows.append([f"λ{mode.index}", *cells[:2], *(_z(m.eigenvalue) for m in near[:-1]),
-                     *cells[2:]])
+        *near, pub = [ref.pop(int(np.argmin([abs(mode.eigenvalue - p.eigenvalue) for p in ref])))
+                      for ref in refs]
+        rows.append([f"λ{mode.index}", _z(mode.eigenvalue), kind(mode),
+                     *(_z(m.eigenvalue) for m in near), _z(pub.eigenvalue), kind(pub)])
     return rows
 
 

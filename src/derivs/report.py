@@ -57,12 +57,9 @@ def published_set_for(case_source: str, case_name: str) -> Path | None:
         return path
     try:
         ext = load_case(source)["case"]["extends"] if source.is_file() else ""
-    except ConfigError:
-        return None
-    if not ext:
-        return None
-    base = source.parent / ext
-    try:
+        if not ext:
+            return None
+        base = source.parent / ext
         return published_set_for(str(base), load_case(base).name)
     except ConfigError:
         return None

@@ -13,11 +13,12 @@ modules are
 * :mod:`~flapcfd.kernels.lusgs` — the LU-SGS sweeps, the wall cells'
   block diagonal and the update.
 
-Every kernel is ``@njit(cache=True, fastmath={"contract"})``: fused
-multiply-adds allowed, no other fastmath freedom (no reassociation; NaN and
-infinity keep their IEEE meaning).  Helpers called per face or per cell are
-``inline="always"`` so that numba's reference-count pruning sees through
-them (``docs/solver.md``, *Performance*).
+Every kernel is decorated with :data:`flapcfd.kernels._jit.kernel`, numba's
+``njit(cache=True, fastmath={"contract"})``: fused multiply-adds allowed, no
+other fastmath freedom (no reassociation; NaN and infinity keep their IEEE
+meaning).  Helpers called per face or per cell are ``inline="always"`` so
+that numba's reference-count pruning sees through them (``docs/solver.md``,
+*Performance*).
 """
 
 from .boundary import (

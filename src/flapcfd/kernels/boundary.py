@@ -28,13 +28,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from ._jit import kernel
 from .codes import CUT, FARFIELD, PERIODIC, WALL
 from .flux import PAD, ac_outgoing_times, face_visc
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def _pidx(axis, pos, A, B):
     if axis == 0:
         return pos, A, B
@@ -43,7 +43,7 @@ def _pidx(axis, pos, A, B):
     return A, B, pos
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def _layers(n, hi):
     """Padded positions (ghost 1, ghost 2, cell 1, cell 2) along the axis and
     the periodic sources of ghosts 1 and 2."""
@@ -52,13 +52,13 @@ def _layers(n, hi):
     return PAD - 1, PAD - 2, PAD, PAD + 1, n + PAD - 1, n + PAD - 2
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def _copy(dst, src, G, C, nc):
     for c in range(nc):
         dst[G[0], G[1], G[2], c] = src[C[0], C[1], C[2], c]
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel
 def fill_ghosts(q, axis, hi, codes, nrm, xf, dval, V, Om, qinf, beta):
     """Fill the two ghost layers of ``q`` on one side (pressure of WALL
     ghosts provisional, set by :func:`wall_pressure`)."""
@@ -109,7 +109,7 @@ def fill_ghosts(q, axis, hi, codes, nrm, xf, dval, V, Om, qinf, beta):
                     q[G2[0], G2[1], G2[2], c] = dval[1, a, b, c]
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel
 def fill_ghost_gradients(grad, axis, hi, codes):
     """First ghost layer of the cell gradients: the real cell's gradient for
     PERIODIC and CUT, else the linear extrapolation 2 g₁ − g₂ from the two
@@ -140,7 +140,7 @@ def fill_ghost_gradients(grad, axis, hi, codes):
                 _copy(grad, grad, G1, _pidx(axis, c1, A, B), 9)
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel
 def cell_laplacian(q, grad, xcg, Si, Sj, Sk, vol, i, j, k):
     """∇²u of interior cell (i, j, k) from its six viscous face gradients."""
     I, J, K = i + PAD, j + PAD, k + PAD
@@ -159,7 +159,7 @@ def cell_laplacian(q, grad, xcg, Si, Sj, Sk, vol, i, j, k):
             (a[2] - b[2] + c[2] - d[2] + e[2] - f[2]) * rv)
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel
 def wall_pressure(q, grad, xcg, Si, Sj, Sk, vol, axis, hi, codes, nrm, xf, V, Om, dV, dOm, nu,
                   viscous):
     """Pressure ghosts of WALL faces from ∂p/∂n = (−a_wall + ν∇²u)·n.
@@ -199,7 +199,7 @@ def wall_pressure(q, grad, xcg, Si, Sj, Sk, vol, axis, hi, codes, nrm, xf, V, Om
                 q[G[0], G[1], G[2], 0] = q[C[0], C[1], C[2], 0] + dpdn * dn
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel
 def wall_loads(q, grad, xcg, axis, hi, codes, sface, xf, nu, out):
     """Add the force and the moment about the origin that the fluid exerts
     on the WALL faces of one side to ``out[0:3]``, ``out[3:6]``.
@@ -253,7 +253,7 @@ def wall_loads(q, grad, xcg, axis, hi, codes, sface, xf, nu, out):
             out[5] += x * fy - y * fx
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel
 def first_nonfinite(q):
     """Padded-free index (i, j, k, c) of the first non-finite interior value,
     or (−1, −1, −1, −1)."""

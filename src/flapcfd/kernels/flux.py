@@ -51,14 +51,15 @@ from __future__ import annotations
 
 import math
 
-from numba import njit, prange
+from numba import prange
 
+from ._jit import kernel
 from .codes import WALL
 
 PAD = 2
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def ac_jac_times(p, ux, uy, uz, sx, sy, sz, w, beta, v0, v1, v2, v3):
     """A(q; S, W) v for the AC flux Jacobian (see module doc)."""
     sv = sx * v1 + sy * v2 + sz * v3
@@ -71,7 +72,7 @@ def ac_jac_times(p, ux, uy, uz, sx, sy, sz, w, beta, v0, v1, v2, v3):
     )
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def ac_eigenvalues(ux, uy, uz, sx, sy, sz, w, beta):
     """(λ₊, λ₀, λ₋) of A(q; S, W): λ₀ = U − W, λ± = h ± sqrt(h² + β|S|²)."""
     un = ux * sx + uy * sy + uz * sz
@@ -80,7 +81,7 @@ def ac_eigenvalues(ux, uy, uz, sx, sy, sz, w, beta):
     return h + r, un - w, h - r
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def _matfun_times(f_a, fab, fabc, a, b, ux, uy, uz, sx, sy, sz, w, beta, v0, v1, v2, v3):
     """p(A) v with p(λ) = f_a + fab (λ − a) + fabc (λ − a)(λ − b)."""
     t0, t1, t2, t3 = ac_jac_times(0.0, ux, uy, uz, sx, sy, sz, w, beta, v0, v1, v2, v3)
@@ -101,7 +102,7 @@ def _matfun_times(f_a, fab, fabc, a, b, ux, uy, uz, sx, sy, sz, w, beta, v0, v1,
     )
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def ac_abs_times(ux, uy, uz, sx, sy, sz, w, beta, v0, v1, v2, v3):
     """|A| v and the spectral radius max|λ| of A(q; S, W)."""
     a, b, c = ac_eigenvalues(ux, uy, uz, sx, sy, sz, w, beta)
@@ -114,7 +115,7 @@ def ac_abs_times(ux, uy, uz, sx, sy, sz, w, beta, v0, v1, v2, v3):
     return r[0], r[1], r[2], r[3], max(a, -c, abs(b))
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def ac_outgoing_times(ux, uy, uz, sx, sy, sz, w, beta, v0, v1, v2, v3):
     """P₊ v = ½(I + sign A) v: the part of v carried by characteristics
     leaving through S (λ > 0; λ = 0 counts half)."""
@@ -127,7 +128,7 @@ def ac_outgoing_times(ux, uy, uz, sx, sy, sz, w, beta, v0, v1, v2, v3):
     return 0.5 * (v0 + r[0]), 0.5 * (v1 + r[1]), 0.5 * (v2 + r[2]), 0.5 * (v3 + r[3])
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def face_visc(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz):
     """(∇u)_f · S on the face between padded cells (I−d) and (I, J, K), and
     ν-free coefficient |S|²/(d·S) of its compact normal difference."""
@@ -157,7 +158,7 @@ def face_visc(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz):
     return out0, out1, out2, s2 / max(dn, 1e-300)
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def face_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega, muscl):
     """Numerical flux (inviscid FDS + viscous) through the face between
     padded cells (I−d) and (I, J, K), and the face's LU-SGS coefficient
@@ -206,7 +207,7 @@ def face_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega,
     )
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def wall_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega):
     """Flux through a wall face between the ghost (I−d) and the cell
     (I, J, K), same returns as :func:`face_flux`.
@@ -228,14 +229,14 @@ def wall_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega)
             0.5 * omega * max(rad[0], -rad[2], abs(rad[1])) + nu * cv)
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def _flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega, muscl, wall):
     if wall:
         return wall_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega)
     return face_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega, muscl)
 
 
-@njit(cache=True, parallel=True, fastmath={"contract"})
+@kernel(parallel=True)
 def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, nu, omega, muscl,
                   cj0, cj1, ck0, ck1):
     """Set ``res`` to the j- and k-face fluxes (prange over i-slabs: each
@@ -290,7 +291,7 @@ def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, nu, ome
                     res[i, j, f, 3] -= F3
 
 
-@njit(cache=True, parallel=True, fastmath={"contract"})
+@kernel(parallel=True)
 def add_i_fluxes(q, grad, xcg, Si, Wi, res, lam_i, beta, nu, omega, muscl, ci0, ci1):
     """Add the i-face fluxes to ``res`` (prange over j-slabs) and store the
     faces' LU-SGS coefficients in ``lam_i``; ``ci0``, ``ci1`` as in

@@ -7,12 +7,13 @@ centroids are face-symmetric, second order on smooth grids.
 
 from __future__ import annotations
 
-from numba import njit, prange
+from numba import prange
 
+from ._jit import kernel
 from .flux import PAD
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def _add_face(grad, q, I, J, K, In, Jn, Kn, sgn, sx, sy, sz):
     for m in range(3):
         uf = 0.5 * sgn * (q[I, J, K, m + 1] + q[In, Jn, Kn, m + 1])
@@ -21,7 +22,7 @@ def _add_face(grad, q, I, J, K, In, Jn, Kn, sgn, sx, sy, sz):
         grad[I, J, K, 3 * m + 2] += uf * sz
 
 
-@njit(cache=True, parallel=True, fastmath={"contract"})
+@kernel(parallel=True)
 def cell_gradients(q, Si, Sj, Sk, vol, grad):
     """Fill ``grad`` on the interior cells."""
     ni, nj, nk = vol.shape

@@ -40,13 +40,14 @@ Orderings (``SolverSettings.sweep``):
 
 from __future__ import annotations
 
-from numba import njit, prange
+from numba import prange
 
+from ._jit import kernel
 from .codes import CUT
 from .flux import PAD, ac_jac_times
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def _offdiag(q, dq, I, J, K, sx, sy, sz, w, lam, beta):
     """[½ A(q_nb; S, W) − λ] Δq_nb for the padded neighbour (I, J, K)."""
     d0, d1, d2, d3 = dq[I, J, K, 0], dq[I, J, K, 1], dq[I, J, K, 2], dq[I, J, K, 3]
@@ -55,7 +56,7 @@ def _offdiag(q, dq, I, J, K, sx, sy, sz, w, lam, beta):
     return 0.5 * a0 - lam * d0, 0.5 * a1 - lam * d1, 0.5 * a2 - lam * d2, 0.5 * a3 - lam * d3
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def _lower(q, dq, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, i, j, k, with_k):
     """Σ over the i−1, j−1 and (if ``with_k``) k−1 neighbours."""
     I, J, K = i + PAD, j + PAD, k + PAD
@@ -70,7 +71,7 @@ def _lower(q, dq, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, i, j, k, wi
     return a[0] + b[0] + c[0], a[1] + b[1] + c[1], a[2] + b[2] + c[2], a[3] + b[3] + c[3]
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def _upper(q, dq, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, i, j, k, with_k):
     """Σ over the i+1, j+1 and (if ``with_k``) k+1 neighbours."""
     I, J, K = i + PAD, j + PAD, k + PAD
@@ -85,7 +86,7 @@ def _upper(q, dq, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, i, j, k, wi
     return a[0] + b[0] + c[0], a[1] + b[1] + c[1], a[2] + b[2] + c[2], a[3] + b[3] + c[3]
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def _forward_cell(q, res, diag, wslot, dblk, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta,
                   dq, i, j, k, with_k, cut0, cut_implicit, j_periodic):
     I, J, K = i + PAD, j + PAD, k + PAD
@@ -124,7 +125,7 @@ def _forward_cell(q, res, diag, wslot, dblk, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_
     dq[I, J, K, 3] = r3 * rd
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def _backward_cell(q, diag, wslot, dblk, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, dq,
                    i, j, k, with_k, cut0, cut_implicit, j_periodic):
     o = _upper(q, dq, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, i, j, k, with_k)
@@ -162,7 +163,7 @@ def _backward_cell(q, diag, wslot, dblk, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, l
     dq[I, J, K, 3] -= o[3] * rd
 
 
-@njit(cache=True, parallel=True, fastmath={"contract"})
+@kernel(parallel=True)
 def lusgs_sweeps(q, res, diag, wslot, dblk, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj,
                  Wk, lam_i, lam_j, lam_k, beta, dq):
     """Δq (padded, ghosts must be zero) from one LU-SGS forward and backward
@@ -183,7 +184,7 @@ def lusgs_sweeps(q, res, diag, wslot, dblk, cut0, cut_implicit, j_periodic, Si, 
                                lam_k, beta, dq, i, j, k, True, cut0, cut_implicit, j_periodic)
 
 
-@njit(cache=True, parallel=True, fastmath={"contract"})
+@kernel(parallel=True)
 def lusgs_sweeps_kblocks(q, res, diag, wslot, dblk, cut0, cut_implicit, j_periodic, Si, Sj, Sk,
                          Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, dq, nblocks):
     """As :func:`lusgs_sweeps`, but with the k range cut into ``nblocks``
@@ -210,7 +211,7 @@ def lusgs_sweeps_kblocks(q, res, diag, wslot, dblk, cut0, cut_implicit, j_period
                                    j_periodic)
 
 
-@njit(cache=True, parallel=True, fastmath={"contract"})
+@kernel(parallel=True)
 def apply_update(q, dq):
     """q += Δq on the interior cells."""
     ni, nj, nk = q.shape[0] - 2 * PAD, q.shape[1] - 2 * PAD, q.shape[2] - 2 * PAD
@@ -224,7 +225,7 @@ def apply_update(q, dq):
                     q[I, J, K, c] += dq[I, J, K, c]
 
 
-@njit(cache=True, inline="always", fastmath={"contract"})
+@kernel(inline="always")
 def _invert4(a, w):
     """Invert the 4×4 matrix ``a`` in place (Gauss–Jordan with partial
     pivoting; ``w`` a (4, 8) work array)."""
@@ -254,7 +255,7 @@ def _invert4(a, w):
             a[r, c] = w[r, 4 + c]
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel
 def wall_block_diagonal(q, diag, lam_i, lam_j, lam_k, Si, Sj, Sk, Wi, Wj, Wk, slot_cell,
                         wf_slot, wf_face, wf_ds, beta, nu, dblk, work):
     """Inverse 4×4 LU-SGS diagonal blocks of the wall cells (point-implicit

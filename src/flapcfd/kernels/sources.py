@@ -15,12 +15,13 @@ velocity in wing-frame components (SPEC §7, §12).
 
 from __future__ import annotations
 
-from numba import njit, prange
+from numba import prange
 
+from ._jit import kernel
 from .flux import PAD
 
 
-@njit(cache=True, parallel=True, fastmath={"contract"})
+@kernel(parallel=True)
 def add_sources(q, qn, qnm1, vol, src, has_src, Om, rdt, lam_i, lam_j, lam_k, cfl_inv, beta,
                 res, diag, sq_partial, div_partial, divsq_partial):
     """Add the cell sources to ``res`` (in place) and fill the LU-SGS
