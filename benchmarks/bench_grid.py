@@ -5,8 +5,8 @@ minute on 2 cores), with the cell count and the time of the metrics.
 
 For the hoverfly case, each level is built once to load (or compile) the
 numba kernel, then ``--repeat`` times; the best and the median time of
-``flapcfd.grid.build_grid`` are printed, and the time of one
-``flapcfd.metrics.compute_metrics`` call on the grid.  A timing, never an
+``flapcfd.mesh.grid.build_grid`` are printed, and the time of one
+``flapcfd.mesh.metrics.compute_metrics`` call on the grid.  A timing, never an
 assertion: nothing here is a test.
 """
 
@@ -20,8 +20,8 @@ import time
 from pathlib import Path
 
 from flapcfd.case import load_case
-from flapcfd.grid import build_grid
-from flapcfd.metrics import compute_metrics
+from flapcfd.mesh.grid import build_grid
+from flapcfd.mesh.metrics import compute_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 

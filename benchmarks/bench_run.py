@@ -4,7 +4,7 @@ and wall time per wing-beat cycle, with the numba thread count.
     python benchmarks/bench_run.py [--levels smoke,coarse,medium] [--fine] [--paper]
                                    [--steps 6] [--threads 1,2] [--doc docs/solver-performance.md]
 
-Each level builds the hoverfly case's grid and solver (flapcfd.run.make_setup),
+Each level builds the hoverfly case's grid and solver (flapcfd.solver.run.make_setup),
 takes one step to compile and warm up, then times ``--steps`` steps of the
 flapping wing from rest.  A "cell pseudo-iteration" is one LU-SGS
 sub-iteration on one cell; the wall time per cycle is the measured time
@@ -28,8 +28,8 @@ import numba
 import numpy as np
 
 from flapcfd.case import load_case
-from flapcfd.run import make_setup
-from flapcfd.validation import update_section
+from flapcfd.solver.run import make_setup
+from tools.validation import update_section
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -7,7 +7,7 @@ and a moving frame, this times
 * the residual alone (ghost cells, gradients, wall pressure, face fluxes,
   sources: ``FlowSolver.residual``), and
 * a full sub-iteration (residual + LU-SGS sweeps + update), for each LU-SGS
-  ordering of ``flapcfd.solver.SWEEPS``,
+  ordering of ``flapcfd.solver.flow.SWEEPS``,
 
 with 1 and 2 numba threads, and reports the memory of the solver's arrays
 and the process's peak resident size.  A timing is a measurement, not a
@@ -33,7 +33,7 @@ os.environ.setdefault("NUMBA_CACHE_DIR", str(Path(__file__).resolve().parents[1]
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
-from flapcfd.solver import SWEEPS, FlowSolver, SolverSettings  # noqa: E402
+from flapcfd.solver.flow import SWEEPS, FlowSolver, SolverSettings  # noqa: E402
 
 DEFAULT_SIZES = "24x32x24,48x64x48,92x108x77"
 BOUNDARIES = {"imin": "wall", "imax": "farfield", "jmin": "periodic", "jmax": "periodic",

@@ -23,9 +23,8 @@ import time
 import numpy as np
 
 from flapcfd.case import load_case
-from flapcfd.io import read_record
-from flapcfd.run import make_setup
-from flapcfd.solver import SolverSettings
+from flapcfd.io.runfile import read_record
+from flapcfd.solver.run import make_setup
 
 
 def _value(text: str):

@@ -1,10 +1,13 @@
 """Shared test set-up: numba's on-disk cache inside the repository, so that
-compiled kernels are reused across test runs (CI compiles once per run)."""
+compiled kernels are reused across test runs (CI compiles once per run), and
+the repository root on the path for the page writers of ``tools/``."""
 
 import os
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # the page writers in tools/ (not installed)
 os.environ.setdefault("NUMBA_CACHE_DIR", str(ROOT / ".numba_cache"))
 os.environ.setdefault("MPLBACKEND", "Agg")
 

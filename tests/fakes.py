@@ -1,6 +1,6 @@
 """A stand-in flow solver for the tests of the run machinery (run.py, io.py,
 the ``flapcfd run`` command): the same duck-typed API as
-:class:`flapcfd.solver.FlowSolver`, with known loads.
+:class:`flapcfd.solver.flow.FlowSolver`, with known loads.
 
 Its loads are periodic signals plus a transient that decays by a factor
 ``r`` per step and lives in the solver state, so the cycle means are known
@@ -22,13 +22,13 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from flapcfd.run import Setup
+from flapcfd.solver.run import Setup
 
 SHAPE = (5, 6, 4)  # cells
 
 
 class FakeDivergence(RuntimeError):
-    """Like :class:`flapcfd.solver.SolverDivergence`: the cell only in the text."""
+    """Like :class:`flapcfd.solver.flow.SolverDivergence`: the cell only in the text."""
 
 
 @dataclass
@@ -135,7 +135,7 @@ class FakeMotion:
 
 def fake_factory(r: float = 0.5 ** (1 / 8), default_steps: int = 8, rate: float = 1.0,
                  **opts):
-    """A ``setup_factory`` for :func:`flapcfd.run.run_case` building a
+    """A ``setup_factory`` for :func:`flapcfd.solver.run.run_case` building a
     :class:`FakeSolver` (``opts`` go to it); coefficients are read off the
     fake's loads directly."""
 

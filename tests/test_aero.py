@@ -122,7 +122,7 @@ def test_cfd_adapter_maps_points_onto_cases(hoverfly_case, tmp_path, monkeypatch
 
 def test_cfd_unavailable_is_a_clear_error(hoverfly_case, tmp_path, monkeypatch):
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None)
-    with pytest.raises(AeroUnavailableError, match="flapcfd.run.*--aero analytic"):
+    with pytest.raises(AeroUnavailableError, match="flapcfd.solver.run.*--aero analytic"):
         make_model("cfd", hoverfly_case, None, tmp_path)
 
 
@@ -137,7 +137,7 @@ def test_cfd_adapter_restarts(hoverfly_case, tmp_path, monkeypatch):
     """A new point starts from the flow it is given; a point whose run file
     exists (an attempt cut short) continues from that file's checkpoint, and
     starts again if the file cannot be continued."""
-    run = pytest.importorskip("flapcfd.run")
+    run = pytest.importorskip("flapcfd.solver.run")
     calls = []
 
     def fake_run_case(case, level=None, out=None, restart=None, initial_flow=None,

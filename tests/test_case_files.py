@@ -11,14 +11,14 @@ from derivs import derivset
 from derivs.case import DERIVS_SCHEMA, DOC_COMMAND, case_files_doc
 from flapcfd.case import CASE_SCHEMA
 from flapcfd.config import Field, Table, schema_doc
-from flapcfd.grid import LEVEL_TABLE
+from flapcfd.mesh.grid import LEVEL_TABLE
 
 SCHEMAS = {
     "flapcfd.case.CASE_SCHEMA": CASE_SCHEMA,
     "derivs.case.DERIVS_SCHEMA": DERIVS_SCHEMA,
     "derivs.derivset.SCHEMA": derivset.SCHEMA,
     "derivs.derivset.CONTROL_SCHEMA": derivset.CONTROL_SCHEMA,
-    "flapcfd.grid.LEVEL_TABLE": {"level": LEVEL_TABLE},
+    "flapcfd.mesh.grid.LEVEL_TABLE": {"level": LEVEL_TABLE},
 }
 
 

@@ -5,10 +5,10 @@ import re
 import h5py
 import pytest
 
-import flapcfd.run
+import flapcfd.solver.run
 from fakes import fake_factory
 from flapcfd.cli import build_parser, main
-from flapcfd.io import read_record
+from flapcfd.io.runfile import read_record
 
 
 @pytest.fixture
@@ -22,7 +22,7 @@ def case_file(tmp_path, repo_root):
 @pytest.fixture
 def fake(monkeypatch):
     def use(**opts):
-        monkeypatch.setattr(flapcfd.run, "make_setup", fake_factory(**opts))
+        monkeypatch.setattr(flapcfd.solver.run, "make_setup", fake_factory(**opts))
 
     use()
     return use

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from derivs.cli import main
-from flapcfd.provenance import FORMAT_VERSION, read_stamp
+from flapcfd.io.provenance import FORMAT_VERSION, read_stamp
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

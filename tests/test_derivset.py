@@ -16,7 +16,7 @@ from derivs.derivset import (
     read_derivative_set_h5,
 )
 from flapcfd.config import ConfigError
-from flapcfd.provenance import stamp
+from flapcfd.io.provenance import stamp
 
 # SPEC §9, in the order of STABILITY_NAMES and CONTROL_NAMES.
 PUBLISHED_STABILITY = [-1.28, -0.04, 2.32, 0.01, -1.26, 0.05, -0.28, 0.0, -0.03]

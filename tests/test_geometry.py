@@ -5,7 +5,7 @@ import pytest
 
 from flapcfd.case import case_from_text
 from flapcfd.config import ConfigError
-from flapcfd.geometry import (
+from flapcfd.wing.geometry import (
     END_CHORD,
     MOMENT_TOLERANCE,
     Planform,

@@ -8,19 +8,12 @@ import pytest
 from flapcfd.case import case_from_text
 from flapcfd.cli import main
 from flapcfd.config import ConfigError
-from flapcfd.geometry import Wing
-from flapcfd.grid import (
-    build_grid,
-    geometric_stretching,
-    get_level,
-    load_levels,
-    quality,
-    read_grid,
-    write_grid,
-    write_plot3d,
-)
-from flapcfd.metrics import closure_errors, compute_metrics
-from flapcfd.provenance import read_stamp
+from flapcfd.wing.geometry import Wing
+from flapcfd.io.gridfile import read_grid, write_grid, write_plot3d
+from flapcfd.mesh.grid import build_grid, geometric_stretching, get_level, load_levels
+from flapcfd.mesh.quality import quality
+from flapcfd.mesh.metrics import closure_errors, compute_metrics
+from flapcfd.io.provenance import read_stamp
 
 
 @pytest.fixture(scope="module")

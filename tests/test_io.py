@@ -1,4 +1,4 @@
-"""Run files and flow-field output (flapcfd.io)."""
+"""Run files and flow-field output (flapcfd.io.runfile)."""
 
 import xml.etree.ElementTree as ET
 
@@ -8,18 +8,18 @@ import pytest
 
 from fakes import fake_nodes
 from flapcfd.config import ConfigError
-from flapcfd.io import (
+from flapcfd.io.fields import FieldWriter
+from flapcfd.io.h5 import atomic_h5
+from flapcfd.io.runfile import (
     HISTORY_KEYS,
-    FieldWriter,
     RunRecord,
-    atomic_h5,
     read_record,
     read_run,
     read_state,
     write_run,
     write_state,
 )
-from flapcfd.provenance import read_stamp
+from flapcfd.io.provenance import read_stamp
 
 N = 4
 

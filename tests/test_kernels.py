@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from flapcfd import kernels as kn
-from flapcfd.metrics import compute_metrics
+from flapcfd.mesh.metrics import compute_metrics
 
 
 def _jacobian(q, S, W, beta):

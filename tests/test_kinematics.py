@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from flapcfd.kinematics import (
+from flapcfd.wing.kinematics import (
     FlappingKinematics,
     FrameState,
     RevolvingWing,

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from flapcfd.kinematics import FlappingKinematics, FrameState, mirror_frame
-from flapcfd.loads import body_loads, both_wings, coefficients, mirror_loads, st_c2
+from flapcfd.wing.kinematics import FlappingKinematics, FrameState, mirror_frame
+from flapcfd.wing.loads import body_loads, both_wings, coefficients, mirror_loads, st_c2
 
 D = np.diag([1.0, 1.0, -1.0])
 

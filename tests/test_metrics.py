@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from flapcfd.metrics import closure_errors, compute_metrics
+from flapcfd.mesh.metrics import closure_errors, compute_metrics
 
 
 def box(n=(5, 6, 7)):

@@ -1,4 +1,4 @@
-"""``python -m derivs.pipeline_doc``: a validation section read back from a results file."""
+"""``python -m tools.pipeline_doc``: a validation section read back from a results file."""
 
 import re
 
@@ -7,8 +7,8 @@ import pytest
 from derivs.aero import AnalyticAero
 from derivs.case import derivs_case
 from derivs.pipeline import run_pipeline
-from derivs.pipeline_doc import load_summary, main, pipeline_section
-from flapcfd.markdown import update_section
+from tools.pipeline_doc import load_summary, main, pipeline_section
+from tools.markdown import update_section
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +73,7 @@ def test_compare_column(results):
 
 
 def test_pipeline_elapsed_from_the_log(tmp_path):
-    from derivs.pipeline_doc import pipeline_elapsed
+    from tools.pipeline_doc import pipeline_elapsed
 
     log = tmp_path / "run.log"
     log.write_text("[derivs] evaluation 1/~33 done: x (1.0 s, rank 1); ~32 left, elapsed "

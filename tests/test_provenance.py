@@ -1,6 +1,6 @@
 import h5py
 
-from flapcfd.provenance import FORMAT_VERSION, read_stamp, stamp
+from flapcfd.io.provenance import FORMAT_VERSION, read_stamp, stamp
 
 
 def test_stamp_round_trip(tmp_path):

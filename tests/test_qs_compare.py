@@ -1,4 +1,4 @@
-"""``python -m derivs.qs_compare``: the quasi-steady model beside another
+"""``python -m tools.qs_compare``: the quasi-steady model beside another
 model's results, term by term (here the analytic stand-in plays the CFD)."""
 
 import pytest
@@ -7,7 +7,7 @@ from derivs.aero import AnalyticAero, EvalPoint
 from derivs.aero_qs import QuasiSteadyAero
 from derivs.case import derivs_case
 from derivs.pipeline import run_pipeline
-from derivs.qs_compare import comparison_section, main
+from tools.qs_compare import comparison_section, main
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Quasi-steady blade-element model (flapcfd.quasisteady, derivs.aero_qs):
+"""Quasi-steady blade-element model (flapcfd.wing.quasisteady, derivs.aero_qs):
 known limits, mirror symmetry, the hover balance, derivative signs against
 the published CFD (SPEC §9) and the whole pipeline in seconds."""
 
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from flapcfd.config import ConfigError
-from flapcfd.kinematics import FlappingKinematics, FrameState, TranslatingWing, mirror_frame
-from flapcfd.loads import body_loads, both_wings, coefficients
-from flapcfd.quasisteady import CoefficientCurves, QuasiSteadyModel
+from flapcfd.wing.kinematics import FlappingKinematics, FrameState, TranslatingWing, mirror_frame
+from flapcfd.wing.loads import body_loads, both_wings, coefficients
+from flapcfd.wing.quasisteady import CoefficientCurves, QuasiSteadyModel
 
 P = np.array([1.0, -1.0, 1.0])
 

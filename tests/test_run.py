@@ -1,4 +1,4 @@
-"""The run machinery (flapcfd.run) driven by the fake solver of fakes.py:
+"""The run machinery (flapcfd.solver.run) driven by the fake solver of fakes.py:
 histories, cycle means, periodicity, checkpoints, restarts, divergence,
 interrupts.  A real-solver smoke run is at the end (marked slow)."""
 
@@ -14,15 +14,9 @@ import numpy as np
 import pytest
 
 from fakes import fake_factory, transient_mean
-from flapcfd.io import read_record, read_run
-from flapcfd.results import cycle_means
-from flapcfd.run import (
-    RestartMismatch,
-    RunDiverged,
-    RunInterrupted,
-    periodic_change,
-    run_case,
-)
+from flapcfd.io.runfile import read_record, read_run
+from flapcfd.results import cycle_means, periodic_change
+from flapcfd.solver.run import RestartMismatch, RunDiverged, RunInterrupted, run_case
 
 N = 8
 R = 0.5 ** (1 / N)  # the fake's transient halves every cycle
@@ -173,7 +167,7 @@ def test_initial_flow_must_be_on_the_same_grid_at_a_cycle_end(case, tmp_path):
 
 
 def test_checkpoints_at_cycle_ends_and_every_n_steps(case, tmp_path, monkeypatch):
-    import flapcfd.run as run_module
+    import flapcfd.solver.run as run_module
 
     written = []
     real = run_module.write_run
@@ -275,7 +269,7 @@ SIGINT_SCRIPT = textwrap.dedent("""
     sys.path.insert(0, {tests!r})
     from fakes import fake_factory
     from flapcfd.case import load_case
-    from flapcfd.run import RunInterrupted, run_case
+    from flapcfd.solver.run import RunInterrupted, run_case
 
     case = load_case({case!r}).with_values(cfd={{"steps_per_cycle": 8, "level": "smoke"}})
     try:
@@ -312,7 +306,7 @@ def test_sigint_finishes_the_step_and_writes_a_checkpoint(case, tmp_path, repo_r
 
 @pytest.mark.slow
 def test_real_solver_smoke_cycle_and_exact_restart(hoverfly_case, tmp_path):
-    pytest.importorskip("flapcfd.solver")
+    pytest.importorskip("flapcfd.solver.flow")
     case = hoverfly_case.with_values(cfd={"level": "smoke"})
     full = run_case(case, cycles=1, out=tmp_path / "a.h5", progress=None)
     spc = full.meta["steps_per_cycle"]

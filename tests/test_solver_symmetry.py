@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flapcfd.run import run_case
+from flapcfd.solver.run import run_case
 
 
 def _last_cycle(result):

@@ -1,4 +1,4 @@
-"""Verification of the flow solver (flapcfd.solver) on tiny grids: discrete
+"""Verification of the flow solver (flapcfd.solver.flow) on tiny grids: discrete
 geometric conservation with the hoverfly's motion, manufactured solutions
 (order of accuracy in space, BDF2 in time), the cut and wall boundary
 conditions, loads on a closed wing, restart, divergence detection.
@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from flapcfd import kernels as kn
-from flapcfd.kinematics import FlappingKinematics
-from flapcfd.solver import FlowSolver, SolverDivergence, SolverSettings
+from flapcfd.wing.kinematics import FlappingKinematics
+from flapcfd.solver.flow import FlowSolver, SolverDivergence, SolverSettings
 
 P = kn.PAD
 ALL_DIRICHLET = {s: "dirichlet" for s in ("imin", "imax", "jmin", "jmax", "kmin", "kmax")}
@@ -342,7 +342,7 @@ def test_wall_pressure_uses_the_full_rigid_body_acceleration():
     """Ghost pressure of a wall for a general motion (V, Ω, dV, dΩ): with the
     rigid-body flow u = u_g in the cells (∇²u = 0), p_ghost − p_cell equals
     −a_wall(x_f)·n times the normal distance, a_wall from FrameState."""
-    from flapcfd.kinematics import FrameState
+    from flapcfd.wing.kinematics import FrameState
 
     class General:
         def frame(self, t):

@@ -14,7 +14,7 @@ import pytest
 
 from derivs.aero import AnalyticAero
 from derivs.store import RunStore, StoreLockedError, StoreMismatchError
-from flapcfd.provenance import read_stamp
+from flapcfd.io.provenance import read_stamp
 
 SETTINGS = {"model": "analytic", "level": "none"}
 

@@ -1,4 +1,4 @@
-"""The validation module's pieces (flapcfd.validation); the studies
+"""The validation module's pieces (tools.validation); the studies
 themselves run the real solver and are run by hand (docs/validation.md)."""
 
 import math
@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-import flapcfd.run
+import flapcfd.solver.run
 from fakes import fake_factory
-from flapcfd import validation as V
-from flapcfd.kinematics import RevolvingWing
+from tools import validation as V
+from flapcfd.wing.kinematics import RevolvingWing
 
 
 def test_richardson_recovers_order_and_limit():
@@ -60,7 +60,7 @@ def test_update_section_replaces_only_its_own_block(tmp_path):
 
 
 def test_hover_study_tables_and_figures_on_the_fake(hoverfly_case, tmp_path, monkeypatch):
-    monkeypatch.setattr(flapcfd.run, "make_setup", fake_factory())
+    monkeypatch.setattr(flapcfd.solver.run, "make_setup", fake_factory())
     case = hoverfly_case.with_values(cfd={"steps_per_cycle": 8, "max_cycles": 4})
     runs = V.hover_study(case, ["smoke", "coarse", "medium"], tmp_path, progress=None)
     assert [r.cycles for r in runs] == [4, 4, 4]

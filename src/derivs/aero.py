@@ -7,7 +7,7 @@ Every evaluation of the pipeline (a trim step, a point of a series) is an
 
 Implementations, chosen by name through :data:`AERO_MODELS`:
 
-- ``cfd``: the flow solver (:class:`CFDAero`, calls ``flapcfd.run.run_case``);
+- ``cfd``: the flow solver (:class:`CFDAero`, calls ``flapcfd.solver.run.run_case``);
 - ``quasi-steady``: the blade-element model (``derivs.aero_qs``, imported
   only when chosen: it builds on this module);
 - ``analytic``: a smooth nonlinear stand-in with known derivatives at a known
@@ -32,7 +32,7 @@ import numpy as np
 from flapcfd.case import Case
 from flapcfd.results import RunResult, cycle_means
 
-from .derivset import CONTROL_SUFFIX
+from derivs.derivset import CONTROL_SUFFIX
 
 __all__ = [
     "EvalPoint",
@@ -372,7 +372,7 @@ class CFDAero:
     Each point becomes a case (``Case.with_values``: the angles of attack
     and mean stroke angle in ``[kinematics]``, ΔΦ in ``[controls]`` so that
     the reference speed U, and with it the time step, stays the case's, the
-    motion in ``[body_motion]``) run by ``flapcfd.run.run_case`` until
+    motion in ``[body_motion]``) run by ``flapcfd.solver.run.run_case`` until
     periodic.  Its run file, ``workdir/<hash of the key>.h5``, holds the
     checkpoints: a run cut short by a kill continues from its last one, and a
     new point starts from the flow of the nearest finished periodic run
@@ -381,16 +381,16 @@ class CFDAero:
     Raises
     ------
     AeroUnavailableError
-        When ``flapcfd.run`` does not exist in this installation.
+        When ``flapcfd.solver.run`` does not exist in this installation.
     """
 
     name = "cfd"
     description = "CFD: the flapcfd Navier-Stokes solver, one periodic run per point"
 
     def __init__(self, case: Case, level: str | None, workdir: Path) -> None:
-        if importlib.util.find_spec("flapcfd.run") is None:
+        if importlib.util.find_spec("flapcfd.solver.run") is None:
             raise AeroUnavailableError(
-                "--aero cfd: the CFD solver (module flapcfd.run) is not available in this "
+                "--aero cfd: the CFD solver (module flapcfd.solver.run) is not available in this "
                 "installation yet; use --aero analytic to exercise the pipeline"
             )
         self.case = case
@@ -426,7 +426,7 @@ class CFDAero:
         """Run the CFD at ``point`` until periodic, from the flow in ``restart``
         (or from rest), or on from this point's own checkpoint if an earlier
         attempt was cut short."""
-        run = importlib.import_module("flapcfd.run")
+        run = importlib.import_module("flapcfd.solver.run")
         self.workdir.mkdir(parents=True, exist_ok=True)
         out = self.run_file(point)
         case = self.case_for(point)

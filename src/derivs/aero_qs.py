@@ -2,9 +2,9 @@
 interface (``--aero quasi-steady``), and the quasi-steady equilibrium as a
 first guess for the CFD trim.
 
-The model is :class:`flapcfd.quasisteady.QuasiSteadyModel`; each
+The model is :class:`flapcfd.wing.quasisteady.QuasiSteadyModel`; each
 :class:`~derivs.aero.EvalPoint` becomes the same
-:class:`~flapcfd.kinematics.FlappingKinematics` a CFD run of that point
+:class:`~flapcfd.wing.kinematics.FlappingKinematics` a CFD run of that point
 would use (the case's reference speed U and τ_c, the point's angles,
 amplitude and body motion), so the two backends see identical wing motions.
 """
@@ -17,13 +17,13 @@ from pathlib import Path
 from typing import Any
 
 from flapcfd.case import Case
-from flapcfd.kinematics import FlappingKinematics
-from flapcfd.quasisteady import QuasiSteadyModel
+from flapcfd.wing.kinematics import FlappingKinematics
+from flapcfd.wing.quasisteady import QuasiSteadyModel
 from flapcfd.results import RunResult
 
-from .aero import EvalPoint, ProgressFn
-from .case import derivs_case
-from .trim import TrimError, trim
+from derivs.aero import EvalPoint, ProgressFn
+from derivs.case import derivs_case
+from derivs.trim import TrimError, trim
 
 __all__ = ["QuasiSteadyAero", "quasi_steady_initial_guess"]
 

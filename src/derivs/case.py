@@ -24,9 +24,9 @@ from typing import Any
 from flapcfd.case import CASE_SCHEMA, DERIVS_TABLES, Case, load_case
 from flapcfd.config import ConfigError, Field, Table, schema_doc, validate
 
-from . import derivset
-from .aero import VARIABLES, EvalPoint
-from .linear import CONTROLS, AnalysisSettings
+from derivs import derivset
+from derivs.aero import VARIABLES, EvalPoint
+from derivs.linear import CONTROLS, AnalysisSettings
 
 __all__ = [
     "DERIVS_SCHEMA",
@@ -62,7 +62,7 @@ def _poles_rows(poles: tuple[complex, ...]) -> list[list[float]]:
 
 def _quasi_steady_start(case: Case) -> EvalPoint:
     """The case's point in hover with the quasi-steady equilibrium's αd, αu, φ̄."""
-    from .aero_qs import quasi_steady_initial_guess  # aero_qs builds on this module
+    from derivs.aero_qs import quasi_steady_initial_guess  # aero_qs builds on this module
 
     alpha_d, alpha_u, phi_bar = quasi_steady_initial_guess(case)
     return replace(EvalPoint.from_case(case), alpha_d=alpha_d, alpha_u=alpha_u, phi_bar=phi_bar)

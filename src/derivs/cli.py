@@ -14,16 +14,16 @@ import sys
 from flapcfd.cli import dispatch
 from flapcfd.config import ConfigError
 
-from .aero import AERO_MODELS
+from derivs.aero import AERO_MODELS
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from .derivset import load_derivative_set
-    from .linear import analyze, stored_settings, write_results
-    from .linear_report import format_report, write_figures
+    from derivs.derivset import load_derivative_set
+    from derivs.linear import analyze, stored_settings, write_results
+    from derivs.linear_report import format_report, write_figures
 
     src = Path(args.file)
     if args.out and src.is_file() and Path(args.out).resolve() == src.resolve():
@@ -54,11 +54,11 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from .aero import AeroUnavailableError, make_model
-    from .case import load_derivs_case
-    from .pipeline import PipelineError, default_output, mpi_world, run_pipeline, with_level
-    from .store import StoreLockedError, StoreMismatchError
-    from .trim import TrimError
+    from derivs.aero import AeroUnavailableError, make_model
+    from derivs.case import load_derivs_case
+    from derivs.pipeline import PipelineError, default_output, mpi_world, run_pipeline, with_level
+    from derivs.store import StoreLockedError, StoreMismatchError
+    from derivs.trim import TrimError
 
     comm = mpi_world()
     rank = 0 if comm is None else comm.Get_rank()
@@ -79,7 +79,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from .report import write_report
+    from derivs.report import write_report
 
     path = write_report(args.results, args.out, args.published, figures=not args.no_figures)
     print(f"wrote {path}")

@@ -43,7 +43,7 @@ from flapcfd.case import load_case
 from flapcfd.config import (
     ConfigError, Field, Table, dump_toml, parse_toml, read_toml, validate,
 )
-from flapcfd.provenance import h5_text
+from flapcfd.io.provenance import h5_text
 
 __all__ = [
     "STABILITY_NAMES",

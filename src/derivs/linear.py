@@ -41,10 +41,10 @@ import h5py
 import numpy as np
 import scipy.linalg
 
-from flapcfd.provenance import h5_text, stamp
+from flapcfd.io.provenance import h5_text, stamp
 
-from . import __version__
-from .derivset import CONTROL_SUFFIX, DerivativeSet
+from derivs import __version__
+from derivs.derivset import CONTROL_SUFFIX, DerivativeSet
 
 __all__ = [
     "STATES",
@@ -1257,7 +1257,7 @@ def write_results(path: str | Path, dset: DerivativeSet, analysis: LinearAnalysi
     """A results HDF5 file with provenance, ``derivatives/`` and ``linear/``.
 
     The file is created (or replaced).  Its root attributes are those of
-    :func:`flapcfd.provenance.stamp` with ``format = "derivs-results"``; the
+    :func:`flapcfd.io.provenance.stamp` with ``format = "derivs-results"``; the
     derivative set's input text (and that of a referenced case) is in
     ``/input``.
     """

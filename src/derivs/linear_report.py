@@ -17,8 +17,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .derivset import CONTROL_LABELS, CONTROL_SUFFIX, STATE_LABELS, DerivativeSet
-from .linear import CONTROLS, STATES, LinearAnalysis
+from derivs.derivset import CONTROL_LABELS, CONTROL_SUFFIX, STATE_LABELS, DerivativeSet
+from derivs.linear import CONTROLS, STATES, LinearAnalysis
 
 __all__ = [
     "STATE_LABELS",

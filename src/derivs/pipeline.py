@@ -35,14 +35,14 @@ import h5py
 
 from flapcfd.results import RunResult
 
-from . import __version__
-from .aero import VARIABLES, AeroModel, EvalPoint
-from .case import DerivsCase
-from .derivset import DerivativeSet
-from .linear import LinearAnalysis, analyze
-from .series import Series, build_series, derivative_set, series_points
-from .store import RunStore
-from .trim import Equilibrium, TrimError, trim, trim_request
+from derivs import __version__
+from derivs.aero import VARIABLES, AeroModel, EvalPoint
+from derivs.case import DerivsCase
+from derivs.derivset import DerivativeSet
+from derivs.linear import LinearAnalysis, analyze
+from derivs.series import Series, build_series, derivative_set, series_points
+from derivs.store import RunStore
+from derivs.trim import Equilibrium, TrimError, trim, trim_request
 
 __all__ = [
     "PipelineResult",
@@ -450,7 +450,7 @@ class PipelineResult:
 
     def text_summary(self) -> str:
         """Equilibrium, derivative tables and modes as text."""
-        from . import linear_report  # matplotlib comes with it: only when asked for
+        from derivs import linear_report  # matplotlib comes with it: only when asked for
 
         e = self.equilibrium.summary()
         r = e["residuals"]

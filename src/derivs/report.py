@@ -20,14 +20,14 @@ from matplotlib.figure import Figure
 
 from flapcfd.case import case_from_text, load_case
 from flapcfd.config import ConfigError
-from flapcfd.provenance import h5_text
+from flapcfd.io.provenance import h5_text
 
-from . import linear_report
-from .aero import VARIABLES
-from .derivset import CONTROL_NAMES, STABILITY_NAMES, DerivativeSet, load_derivative_set
-from .linear import LinearAnalysis, analyze
-from .series import VARIABLE_INFO
-from .store import FORMAT, read_stored_run
+from derivs import linear_report
+from derivs.aero import VARIABLES
+from derivs.derivset import CONTROL_NAMES, STABILITY_NAMES, DerivativeSet, load_derivative_set
+from derivs.linear import LinearAnalysis, analyze
+from derivs.series import VARIABLE_INFO
+from derivs.store import FORMAT, read_stored_run
 
 __all__ = ["write_report", "default_report_dir", "published_set_for"]
 

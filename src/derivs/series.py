@@ -18,11 +18,11 @@ import numpy as np
 from flapcfd.case import Reference
 from flapcfd.results import RunResult
 
-from .aero import FORCES, VARIABLES, EvalPoint, derivative_name
-from .case import SeriesSettings
-from .derivset import (CONTROL_LABELS, CONTROL_NAMES, STABILITY_NAMES, STATE_LABELS,
+from derivs.aero import FORCES, VARIABLES, EvalPoint, derivative_name
+from derivs.case import SeriesSettings
+from derivs.derivset import (CONTROL_LABELS, CONTROL_NAMES, STABILITY_NAMES, STATE_LABELS,
                        DerivativeSet)
-from .fit import PolyFit, fit_polynomial
+from derivs.fit import PolyFit, fit_polynomial
 
 __all__ = ["Series", "series_points", "build_series", "derivative_set", "VARIABLE_INFO"]
 

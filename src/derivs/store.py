@@ -40,11 +40,11 @@ from typing import Any
 import h5py
 import numpy as np
 
-from flapcfd.io import atomic_h5
-from flapcfd.provenance import h5_text, stamp
+from flapcfd.io.h5 import atomic_h5
+from flapcfd.io.provenance import h5_text, stamp
 from flapcfd.results import RunResult
 
-from .aero import EvalPoint
+from derivs.aero import EvalPoint
 
 __all__ = ["RunStore", "RunRecord", "StoreLockedError", "StoreMismatchError", "FORMAT"]
 

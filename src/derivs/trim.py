@@ -25,8 +25,8 @@ import numpy as np
 
 from flapcfd.results import RunResult
 
-from .aero import EvalPoint
-from .case import TrimSettings
+from derivs.aero import EvalPoint
+from derivs.case import TrimSettings
 
 __all__ = ["TrimEvaluation", "Equilibrium", "TrimError", "trim", "trim_request", "residual"]
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from .config import ConfigError, Field, Table, dump_toml, parse_toml, read_toml, validate
+from flapcfd.config import ConfigError, Field, Table, dump_toml, parse_toml, read_toml, validate
 
 __all__ = ["Case", "Reference", "load_case", "case_from_text", "CASE_SCHEMA", "DERIVS_TABLES"]
 
@@ -170,7 +170,7 @@ CASE_SCHEMA: dict[str, Table] = {
         optional=True,
     ),
     "quasi_steady": Table(
-        "Blade-element quasi-steady model (flapcfd.quasisteady, docs/quasi-steady.md); the "
+        "Blade-element quasi-steady model (flapcfd.wing.quasisteady, docs/quasi-steady.md); the "
         "defaults are the robotic-wing fit of Dickinson, Lehmann & Sane (1999).",
         {
             "curves": F(

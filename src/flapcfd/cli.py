@@ -12,14 +12,17 @@ import argparse
 import sys
 from collections.abc import Callable
 
-from .config import ConfigError
+from flapcfd.config import ConfigError
 
 
 def _cmd_grid(args: argparse.Namespace) -> int:
-    from .case import load_case
-    from .geometry import Wing
-    from .grid import build_grid, format_quality, plot_grid, quality, write_grid, write_plot3d
-    from .metrics import compute_metrics
+    from flapcfd.case import load_case
+    from flapcfd.wing.geometry import Wing
+    from flapcfd.io.gridfile import write_grid, write_plot3d
+    from flapcfd.mesh.grid import build_grid
+    from flapcfd.mesh.plots import plot_grid
+    from flapcfd.mesh.quality import format_quality, quality
+    from flapcfd.mesh.metrics import compute_metrics
 
     case = load_case(args.case)
     wing = Wing.from_case(case)
@@ -70,8 +73,8 @@ def _whole(lo: int) -> Callable[[str], int]:
 def _cmd_run(args: argparse.Namespace) -> int:
     from functools import partial
 
-    from .case import load_case
-    from .run import RunDiverged, RunInterrupted, run_case
+    from flapcfd.case import load_case
+    from flapcfd.solver.run import RunDiverged, RunInterrupted, run_case
 
     if args.fields_at and not (args.fields_out or args.out or args.restart):
         raise ConfigError("--fields-at needs --fields-out or --out")

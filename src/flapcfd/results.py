@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["RunResult", "cycle_means"]
+__all__ = ["RunResult", "cycle_means", "periodic_change"]
 
 
 def cycle_means(values: np.ndarray, steps_per_cycle: int) -> np.ndarray:
@@ -62,3 +62,11 @@ class RunResult:
     def M(self) -> float:
         """Cycle-mean M+ of the last completed cycle."""
         return float(self.cycle_CM[-1])
+
+
+def periodic_change(cycle_CV: np.ndarray, cycle_CH: np.ndarray, cycle_CM: np.ndarray) -> float:
+    """Largest change of the cycle means of X⁺ = C_H, Z⁺ = −C_V and
+    M⁺ = C_M between the last two cycles (``inf`` before two cycles)."""
+    if len(cycle_CV) < 2:
+        return float("inf")
+    return float(max(abs(c[-1] - c[-2]) for c in (cycle_CV, cycle_CH, cycle_CM)))

@@ -1,28 +1,21 @@
-"""Run files (HDF5) and flow-field output for ParaView (XDMF + HDF5).
+"""Run files (HDF5).
 
 A run file describes itself (SPEC §11): provenance and the resolved case
-text (:func:`flapcfd.provenance.stamp`), the coefficient and convergence
+text (:func:`flapcfd.io.provenance.stamp`), the coefficient and convergence
 histories, one mean per completed cycle, and a checkpoint with the solver's
 exact state, so that the file alone lets the run be repeated or resumed.
 The schema is documented in ``docs/hdf5-schema.md`` ("Run files").
 
-Run files are always written whole and atomically (:func:`atomic_h5`): the
+Run files are always written whole and atomically (:func:`flapcfd.io.h5.atomic_h5`): the
 new content goes to ``<name>.tmp``, is flushed to disk and then renamed over
 the old file, so an interrupted write leaves the previous file intact.
 
-Flow fields go to a separate pair ``<prefix>.h5`` / ``<prefix>.xmf`` (and
-``<prefix>_body.xmf`` for body axes): a structured curvilinear grid
-(XDMF ``3DSMesh``) with cell-centred pressure and velocity, one grid per
-output time in a temporal collection.
+Flow fields are written by :mod:`flapcfd.io.fields`.
 """
 
 from __future__ import annotations
 
-import contextlib
-import os
-import shutil
-import xml.etree.ElementTree as ET
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,23 +23,21 @@ from typing import Any
 import h5py
 import numpy as np
 
-from .config import ConfigError
-from .provenance import h5_text, stamp
-from .results import RunResult, cycle_means
+from flapcfd.config import ConfigError
+from flapcfd.io.provenance import h5_text, stamp
+from flapcfd.io.h5 import atomic_h5
+from flapcfd.results import RunResult, cycle_means, periodic_change
 
 __all__ = [
     "RUN_FORMAT",
     "HISTORY_KEYS",
     "RunRecord",
-    "atomic_h5",
     "write_run",
     "read_record",
     "read_run",
     "record_result",
-    "periodic_change",
     "write_state",
     "read_state",
-    "FieldWriter",
 ]
 
 RUN_FORMAT = "flapcfd-run"
@@ -130,38 +121,6 @@ class RunRecord:
     def cycle_means(self) -> dict[str, np.ndarray]:
         """One mean of C_V, C_H, C_M per completed cycle."""
         return {k: cycle_means(self.history[k], self.steps_per_cycle) for k in ("CV", "CH", "CM")}
-
-
-@contextlib.contextmanager
-def atomic_h5(path: str | Path, update: bool = False) -> Iterator[h5py.File]:
-    """Open ``<path>.tmp`` for writing; on success flush it to disk and
-    rename it to ``path``.
-
-    With ``update`` the temporary file starts as a copy of an existing
-    ``path`` (opened for appending), so the body adds to the file's content.
-    If the body raises (a crash, an interrupt), the temporary file is removed
-    and an existing ``path`` is left exactly as it was.
-    """
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        if update and path.exists():
-            shutil.copyfile(path, tmp)
-        with h5py.File(tmp, "a" if update else "w") as f:
-            yield f
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    # the rename itself reaches the disk once the directory entry does
-    with contextlib.suppress(OSError):
-        dfd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
 
 
 def write_state(group: h5py.Group, state: Mapping[str, Any]) -> None:
@@ -281,14 +240,6 @@ def read_record(path: str | Path, with_state: bool = True) -> RunRecord:
         )
 
 
-def periodic_change(cycle_CV: np.ndarray, cycle_CH: np.ndarray, cycle_CM: np.ndarray) -> float:
-    """Largest change of the cycle means of X⁺ = C_H, Z⁺ = −C_V and
-    M⁺ = C_M between the last two cycles (``inf`` before two cycles)."""
-    if len(cycle_CV) < 2:
-        return float("inf")
-    return float(max(abs(c[-1] - c[-2]) for c in (cycle_CV, cycle_CH, cycle_CM)))
-
-
 def record_result(rec: RunRecord, **meta: Any) -> RunResult:
     """A :class:`RunResult` from a run record (``meta`` adds entries)."""
     means = rec.cycle_means()
@@ -324,127 +275,3 @@ def read_run(path: str | Path) -> RunResult:
     return record_result(read_record(path, with_state=False), path=str(path))
 
 
-class FieldWriter:
-    """Flow fields for ParaView: ``<prefix>.h5`` with the data and
-    ``<prefix>.xmf`` (wing axes) / ``<prefix>_body.xmf`` (body axes, when
-    ``body`` is true) describing them.
-
-    Each :meth:`write` stores one snapshot under a label; writing the same
-    label again replaces it (a run writes its chosen phases every cycle, so
-    the files end up holding the last cycle).  An existing file on the same
-    grid is kept and added to (a resumed run); any other is replaced.  The XDMF files list every
-    snapshot in the HDF5 file, ordered by time, as a temporal collection.
-
-    Parameters
-    ----------
-    prefix : path
-        Output path without suffix.
-    nodes : ndarray, shape (NI, NJ, NK, 3)
-        Grid nodes, wing-frame coordinates (units of c).
-    body : bool
-        Also write body-axes geometry and velocity (the grid moves in body
-        axes, so each snapshot carries its own node coordinates).
-    """
-
-    def __init__(self, prefix: str | Path, nodes: np.ndarray, body: bool = False) -> None:
-        self.prefix = Path(prefix)
-        self.h5 = self.prefix.with_name(self.prefix.name + ".h5")
-        self.xmf = self.prefix.with_name(self.prefix.name + ".xmf")
-        self.xmf_body = self.prefix.with_name(self.prefix.name + "_body.xmf")
-        self.nodes = np.asarray(nodes, dtype=np.float64)
-        self.body = body
-        self.prefix.parent.mkdir(parents=True, exist_ok=True)
-        if self._same_grid():
-            return  # a resumed run adds to the snapshots it wrote before
-        with h5py.File(self.h5, "w") as f:
-            stamp(f, "flapcfd-fields")
-            f.create_dataset("grid/xyz", data=self.nodes)
-            f["grid/xyz"].attrs["doc"] = "node coordinates, wing frame, units of c"
-
-    def _same_grid(self) -> bool:
-        try:
-            with h5py.File(self.h5, "r") as f:
-                return (f.attrs.get("format") == "flapcfd-fields"
-                        and np.array_equal(f["grid/xyz"][()], self.nodes))
-        except (OSError, KeyError):
-            return False
-
-    def write(
-        self,
-        label: str,
-        t: float,
-        fields: Mapping[str, np.ndarray],
-        R_bw: np.ndarray | None = None,
-        origin_b: np.ndarray | None = None,
-        **attrs: Any,
-    ) -> None:
-        """Store one snapshot and rewrite the XDMF files.
-
-        Parameters
-        ----------
-        label : str
-            Snapshot name (a group under ``/snapshots``).
-        t : float
-            Time of the snapshot (cycles); the XDMF time value.
-        fields : mapping
-            ``p`` (cells) and ``u`` (cells × 3, wing components), cell-centred.
-        R_bw, origin_b : ndarray, optional
-            Wing → body rotation and hinge position (needed when ``body``).
-        **attrs
-            Stored as attributes of the snapshot group (cycle, phase, ...).
-        """
-        cells = tuple(n - 1 for n in self.nodes.shape[:3])
-        p = np.asarray(fields["p"], dtype=np.float64)
-        u = np.asarray(fields["u"], dtype=np.float64)
-        if p.shape != cells or u.shape != cells + (3,):
-            raise ValueError(f"fields of shape {p.shape}, {u.shape} do not fit a grid of "
-                             f"{cells} cells")
-        if self.body and (R_bw is None or origin_b is None):
-            raise ValueError("body-axes output needs R_bw and origin_b")
-        with h5py.File(self.h5, "a") as f:
-            snaps = f.require_group("snapshots")
-            if label in snaps:
-                del snaps[label]
-            g = snaps.create_group(label)
-            g.attrs["t"] = float(t)
-            g.attrs.update(attrs)
-            g.create_dataset("p", data=p)
-            g.create_dataset("u", data=u)
-            if self.body:
-                g.create_dataset("xyz_body", data=self.nodes @ R_bw.T + origin_b)
-                g.create_dataset("u_body", data=u @ R_bw.T)
-            index = sorted(((float(s.attrs["t"]), name) for name, s in snaps.items()))
-        self._write_xdmf(self.xmf, index, "grid/xyz", "{}/u")
-        if self.body:
-            self._write_xdmf(self.xmf_body, index, "{}/xyz_body", "{}/u_body")
-
-    def _write_xdmf(self, path: Path, index: list[tuple[float, str]], xyz: str, u: str) -> None:
-        NI, NJ, NK = self.nodes.shape[:3]
-        ndim = f"{NI} {NJ} {NK}"
-        cdim = f"{NI - 1} {NJ - 1} {NK - 1}"
-        h5name = self.h5.name
-        root = ET.Element("Xdmf", Version="3.0")
-        domain = ET.SubElement(root, "Domain")
-        coll = ET.SubElement(domain, "Grid", Name="flow", GridType="Collection",
-                             CollectionType="Temporal")
-
-        def item(parent: ET.Element, dims: str, dataset: str) -> None:
-            di = ET.SubElement(parent, "DataItem", Dimensions=dims, NumberType="Float",
-                               Precision="8", Format="HDF")
-            di.text = f"{h5name}:/{dataset}"
-
-        for t, name in index:
-            snap = f"snapshots/{name}"
-            g = ET.SubElement(coll, "Grid", Name=name, GridType="Uniform")
-            ET.SubElement(g, "Time", Value=repr(t))
-            ET.SubElement(g, "Topology", TopologyType="3DSMesh", Dimensions=ndim)
-            geo = ET.SubElement(g, "Geometry", GeometryType="XYZ")
-            item(geo, ndim + " 3", xyz.format(snap))
-            pa = ET.SubElement(g, "Attribute", Name="p", AttributeType="Scalar", Center="Cell")
-            item(pa, cdim, f"{snap}/p")
-            ua = ET.SubElement(g, "Attribute", Name="u", AttributeType="Vector", Center="Cell")
-            item(ua, cdim + " 3", u.format(snap))
-        ET.indent(root)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text('<?xml version="1.0" ?>\n' + ET.tostring(root, encoding="unicode") + "\n")
-        os.replace(tmp, path)

@@ -1,6 +1,6 @@
 """The quasi-steady model against the CFD, term by term, for ``docs/quasi-steady.md``.
 
-    python -m derivs.qs_compare QS_RESULTS CFD_RESULTS [--doc docs/quasi-steady.md]
+    python -m tools.qs_compare QS_RESULTS CFD_RESULTS [--doc docs/quasi-steady.md]
         [--section qs-vs-cfd] [--figure docs/figures/qs-vs-cfd-hover.png]
 
 Both files are finished ``derivs run`` results of the same case, one with
@@ -31,15 +31,15 @@ import h5py
 import numpy as np
 
 from flapcfd.case import Case, case_from_text
-from flapcfd.markdown import update_section
-from flapcfd.provenance import h5_text
+from tools.markdown import update_section
+from flapcfd.io.provenance import h5_text
 
-from .aero import EvalPoint
-from .aero_qs import QuasiSteadyAero
-from .derivset import CONTROL_NAMES, STABILITY_NAMES, DerivativeSet, load_derivative_set
-from .linear import LinearAnalysis
-from .report import _md_table, _reference_label, published_set_for
-from .store import read_stored_run
+from derivs.aero import EvalPoint
+from derivs.aero_qs import QuasiSteadyAero
+from derivs.derivset import CONTROL_NAMES, STABILITY_NAMES, DerivativeSet, load_derivative_set
+from derivs.linear import LinearAnalysis
+from derivs.report import _md_table, _reference_label, published_set_for
+from derivs.store import read_stored_run
 
 __all__ = ["comparison_section", "main"]
 
@@ -181,7 +181,7 @@ def comparison_section(qs_path: str | Path, cfd_path: str | Path, *,
     parts += ["### Eigenvalues (per wing beat)",
               f"- {label}: {eig(cfd['eigenvalues'])}\n"
               f"- quasi-steady: {eig(qs['eigenvalues'])}"]
-    parts.append(f"Written by `python -m derivs.qs_compare {qs_path} {cfd_path}` "
+    parts.append(f"Written by `python -m tools.qs_compare {qs_path} {cfd_path}` "
                  f"(files of `derivs run` on the {case.name} case with `--aero quasi-steady` "
                  f"and `--aero {cfd['model']}" + (f" --level {level}`)." if level else "`)."))
     return "\n\n".join(parts)
@@ -189,7 +189,7 @@ def comparison_section(qs_path: str | Path, cfd_path: str | Path, *,
 
 def main(argv: list[str] | None = None) -> int:
     """Command line (see the module doc); returns the exit status."""
-    p = argparse.ArgumentParser(prog="python -m derivs.qs_compare",
+    p = argparse.ArgumentParser(prog="python -m tools.qs_compare",
                                 description=__doc__.splitlines()[0])
     p.add_argument("qs", help="results file of derivs run --aero quasi-steady")
     p.add_argument("cfd", help="results file of derivs run --aero cfd (same case)")
@@ -205,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
         text = comparison_section(args.qs, args.cfd, figure=args.figure or None,
                                   figure_link=link, published=args.published)
     except (OSError, ValueError, KeyError) as e:
-        print(f"python -m derivs.qs_compare: error: {e}", file=sys.stderr)
+        print(f"python -m tools.qs_compare: error: {e}", file=sys.stderr)
         return 2
     update_section(args.doc, args.section, text)
     print(f"wrote section {args.section} of {args.doc}")

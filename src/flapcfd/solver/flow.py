@@ -30,8 +30,8 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-from . import kernels as kn
-from .metrics import Metrics, compute_metrics
+from flapcfd import kernels as kn
+from flapcfd.mesh.metrics import Metrics, compute_metrics
 
 __all__ = [
     "SolverSettings", "StepInfo", "FlowSolver", "SolverDivergence", "SIDES", "OH_BOUNDARIES",

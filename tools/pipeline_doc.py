@@ -7,13 +7,13 @@ samples of the machine's load): nothing is typed in by hand.  The published
 numbers it sets beside the results come from the published derivative set
 (``cases/hoverfly-published-derivatives.toml``) and SPEC §8.
 
-    python -m derivs.pipeline_doc results/hoverfly-cfd-smoke.h5 \\
+    python -m tools.pipeline_doc results/hoverfly-cfd-smoke.h5 \\
         --doc docs/validation.md --section pipeline-smoke \\
         --command "make run" --wall-s 812 --load-samples load.txt --commit 30a6e4f
 
 The section replaces the text between ``<!-- BEGIN <section> -->`` and
 ``<!-- END <section> -->`` in the document (appended when the markers are
-missing), the convention of :mod:`flapcfd.validation`.
+missing), the convention of :mod:`tools.validation`.
 """
 
 from __future__ import annotations
@@ -31,14 +31,14 @@ import h5py
 import numpy as np
 
 from flapcfd.case import case_from_text
-from flapcfd.markdown import update_section
-from flapcfd.provenance import h5_text
+from tools.markdown import update_section
+from flapcfd.io.provenance import h5_text
 
-from .aero import VARIABLES
-from .derivset import CONTROL_NAMES, STABILITY_NAMES, DerivativeSet, load_derivative_set
-from .linear import LinearAnalysis, analyze
-from .pipeline import _START_TEXT
-from .report import _CONTROL_VARS, _derivative_rows, _md_table, published_set_for
+from derivs.aero import VARIABLES
+from derivs.derivset import CONTROL_NAMES, STABILITY_NAMES, DerivativeSet, load_derivative_set
+from derivs.linear import LinearAnalysis, analyze
+from derivs.pipeline import _START_TEXT
+from derivs.report import _CONTROL_VARS, _derivative_rows, _md_table, published_set_for
 
 __all__ = ["PUBLISHED_EQUILIBRIUM_DEG", "pipeline_section", "load_summary",
            "pipeline_elapsed", "main"]
@@ -312,7 +312,7 @@ def pipeline_section(results: str | Path, *, title: str, command: str,
 
 def main(argv: list[str] | None = None) -> int:
     """Command line: write the section of a results file into a document."""
-    p = argparse.ArgumentParser(prog="python -m derivs.pipeline_doc",
+    p = argparse.ArgumentParser(prog="python -m tools.pipeline_doc",
                                 description=__doc__.split("\n\n")[0])
     p.add_argument("results", help="results file of a finished derivs run")
     p.add_argument("--doc", default="docs/validation.md", help="document to write into")

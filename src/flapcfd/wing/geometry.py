@@ -47,8 +47,8 @@ from scipy.interpolate import PchipInterpolator
 from scipy.optimize import brentq
 from scipy.special import beta as beta_fn
 
-from .case import Case
-from .config import ConfigError
+from flapcfd.case import Case
+from flapcfd.config import ConfigError
 
 __all__ = [
     "END_CHORD",

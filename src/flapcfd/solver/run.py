@@ -4,9 +4,9 @@ the terminal, atomic checkpoints, exact restarts, divergence and interrupt
 handling, and flow-field output.
 
 The run only orchestrates (SPEC §7 outputs): the flow solver
-(:class:`flapcfd.solver.FlowSolver`) advances the flow, :mod:`flapcfd.loads`
+(:class:`flapcfd.solver.flow.FlowSolver`) advances the flow, :mod:`flapcfd.wing.loads`
 turns the right wing's loads into C_V, C_H, C_M of both wings about the CM,
-:func:`flapcfd.results.cycle_means` averages them and :mod:`flapcfd.io`
+:func:`flapcfd.results.cycle_means` averages them and :mod:`flapcfd.io.runfile`
 writes the files.  What a run drives is a :class:`Setup`, built from the
 case by :func:`make_setup`; a test or a validation study can pass its own
 ``setup_factory``.
@@ -33,25 +33,17 @@ from typing import Any
 
 import numpy as np
 
-from .case import DERIVS_TABLES, Case, case_from_text
-from .config import ConfigError
-from .io import (
-    HISTORY_KEYS,
-    FieldWriter,
-    RunRecord,
-    periodic_change,
-    read_record,
-    record_result,
-    write_run,
-)
-from .results import RunResult, cycle_means
+from flapcfd.case import DERIVS_TABLES, Case, case_from_text
+from flapcfd.config import ConfigError
+from flapcfd.io.fields import FieldWriter
+from flapcfd.io.runfile import HISTORY_KEYS, RunRecord, read_record, record_result, write_run
+from flapcfd.results import RunResult, cycle_means, periodic_change
 
 __all__ = [
     "Setup",
     "make_setup",
     "CfdRun",
     "run_case",
-    "periodic_change",
     "RunDiverged",
     "RunInterrupted",
     "RestartMismatch",
@@ -127,7 +119,7 @@ class Setup:
         The flow solver: ``step() -> StepInfo``, ``loads() -> (F_w, M_w)``,
         ``state()``, ``load_state(state)``, ``fields()`` (cell-centred ``p``,
         ``u``, centroids ``xc``), ``check_finite()`` (see
-        :class:`flapcfd.solver.FlowSolver`).
+        :class:`flapcfd.solver.flow.FlowSolver`).
     motion : object
         The wing's motion (``frame(t) -> FrameState``).
     steps_per_cycle : int
@@ -169,7 +161,7 @@ def make_setup(case: Case, level: str, motion: Any = None) -> Setup:
         Grid level (``grids/levels.toml``).
     motion : object, optional
         A motion other than the case's flapping kinematics (the validation
-        motions of :mod:`flapcfd.kinematics`); the cycle length stays the
+        motions of :mod:`flapcfd.wing.kinematics`); the cycle length stays the
         case's tau_c.
 
     Returns
@@ -178,10 +170,10 @@ def make_setup(case: Case, level: str, motion: Any = None) -> Setup:
         With dt = tau_c / steps_per_cycle (``cfd.steps_per_cycle``, or the
         level's default when that is 0) and Re = ``case.ref.Re``.
     """
-    from .grid import build_grid
-    from .kinematics import FlappingKinematics
-    from .loads import coefficients, st_c2
-    from .solver import FlowSolver, SolverDivergence, SolverSettings
+    from flapcfd.mesh.grid import build_grid
+    from flapcfd.wing.kinematics import FlappingKinematics
+    from flapcfd.wing.loads import coefficients, st_c2
+    from flapcfd.solver.flow import FlowSolver, SolverDivergence, SolverSettings
 
     ref = case.ref
     grid = build_grid(case, level)
@@ -384,7 +376,7 @@ class CfdRun:
         return len(self._rows)
 
     def history(self) -> dict[str, np.ndarray]:
-        """Per-step histories, keys :data:`flapcfd.io.HISTORY_KEYS`."""
+        """Per-step histories, keys :data:`flapcfd.io.runfile.HISTORY_KEYS`."""
         cols = list(zip(*self._rows)) if self._rows else [()] * len(HISTORY_KEYS)
         out = {}
         for key, col in zip(HISTORY_KEYS, cols):
@@ -407,7 +399,7 @@ class CfdRun:
         return self.change() < self.case["cfd"]["periodic_tolerance"]
 
     def record(self, status: str, with_state: bool = True) -> RunRecord:
-        """The run as a :class:`flapcfd.io.RunRecord` (with the solver state)."""
+        """The run as a :class:`flapcfd.io.runfile.RunRecord` (with the solver state)."""
         return RunRecord(
             case_text=self.case.resolved_text(),
             level=self.level,

@@ -1,8 +1,8 @@
 """Validation studies of the flow solver, with the figures and tables of
 ``docs/validation.md``.
 
-    python -m flapcfd.validation hover --levels smoke,coarse,medium
-    python -m flapcfd.validation revolving --alphas 10,20,30,40,50,60 --level coarse
+    python -m tools.validation hover --levels smoke,coarse,medium
+    python -m tools.validation revolving --alphas 10,20,30,40,50,60 --level coarse
 
 ``hover`` runs the model hoverfly at the published equilibrium (case file
 kinematics: αd = αu = 33°, φ̄ = 2.4°) until periodic on each level and
@@ -10,7 +10,7 @@ compares the cycle means with the published balance, C̄_V = W⁺ (1.46) and
 C̄_H = C̄_M = 0, with the grid-convergence trend; it also plots the time
 courses of C_V, C_H, C_M over the last cycle (like Fig. 3 of Sun & Wang
 2007).  ``revolving`` runs the case's wing revolving at constant angle of
-attack (:class:`flapcfd.kinematics.RevolvingWing`) on one level (a section
+attack (:class:`flapcfd.wing.kinematics.RevolvingWing`) on one level (a section
 and figures per level) and reports the lift and drag coefficients after the
 start-up transient, beside the revolving-wing fit of Dickinson, Lehmann &
 Sane (1999) that the quasi-steady model uses.
@@ -37,11 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import markdown
-from .case import Case, load_case
-from .io import read_record, read_run
-from .results import RunResult
-from .run import ProgressFn, make_setup, run_case
+from tools import markdown
+from flapcfd.case import Case, load_case
+from flapcfd.io.runfile import read_record, read_run
+from flapcfd.results import RunResult
+from flapcfd.solver.run import ProgressFn, make_setup, run_case
 
 __all__ = [
     "HoverLevel",
@@ -55,7 +55,7 @@ __all__ = [
     "main",
 ]
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @dataclass
@@ -313,7 +313,7 @@ def revolving_study(case: Case, alphas: Sequence[float], level: str, workdir: Pa
     """Revolve the case's wing at each angle of attack (radians) for
     ``cycles`` × tau_c CFD time units (τ_c = 7.68: about a half revolution
     of the hoverfly wing), averaging after ``window`` chords of travel."""
-    from .kinematics import RevolvingWing
+    from flapcfd.wing.kinematics import RevolvingWing
 
     ref = case.ref
     r2 = ref.r2 / ref.c
@@ -390,7 +390,7 @@ def revolving_markdown(points: list[RevolvingPoint], case: Case, level: str,
         "",
         f"The hoverfly wing (`cases/hoverfly.toml` geometry, Re = {ref.Re:.0f}) revolving about",
         "the vertical axis through its root, started from rest, the r2 section reaching unit",
-        f"speed (`flapcfd.kinematics.RevolvingWing`); grid level {level}. Coefficients of one",
+        f"speed (`flapcfd.wing.kinematics.RevolvingWing`); grid level {level}. Coefficients of one",
         "wing on ½ρU²S with U the speed at r2, averaged over the steps after "
         f"{points[0].window:g} chords",
         f"of travel up to {points[0].distance[-1]:.1f} chords. The reference columns are the",
@@ -411,7 +411,7 @@ def revolving_markdown(points: list[RevolvingPoint], case: Case, level: str,
 
 _HEADER = """# Validation
 
-Produced by `python -m flapcfd.validation` (see `src/flapcfd/validation.py`);
+Produced by `python -m tools.validation` (see `src/flapcfd/validation.py`);
 each study below rewrites only its own section, between its BEGIN and END
 markers.  Numbers are what the solver gave on the machine named in each
 section; nothing here is estimated or copied from the papers except the
@@ -420,7 +420,7 @@ reference values, which are labelled.
 
 
 def update_section(path: Path, name: str, text: str, header: str = _HEADER) -> None:
-    """:func:`flapcfd.markdown.update_section` with the validation page's
+    """:func:`tools.markdown.update_section` with the validation page's
     header for a new file."""
     markdown.update_section(path, name, text, header)
 
@@ -438,8 +438,8 @@ def _names(text: str) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m flapcfd.validation {hover,revolving} ...``."""
-    p = argparse.ArgumentParser(prog="python -m flapcfd.validation",
+    """``python -m tools.validation {hover,revolving} ...``."""
+    p = argparse.ArgumentParser(prog="python -m tools.validation",
                                 description=__doc__.split("\n\n")[0])
     p.add_argument("--case", default=str(ROOT / "cases" / "hoverfly.toml"), help="case file")
     p.add_argument("--workdir", default="results/validation", help="folder of the run files")
@@ -468,7 +468,7 @@ def main(argv: list[str] | None = None) -> int:
     progress = None if args.quiet else partial(print, flush=True)
     workdir, figdir, doc = Path(args.workdir), Path(args.figures), Path(args.doc)
     workdir.mkdir(parents=True, exist_ok=True)
-    command = "python -m flapcfd.validation " + " ".join(argv if argv is not None
+    command = "python -m tools.validation " + " ".join(argv if argv is not None
                                                          else sys.argv[1:])
     if args.study == "hover":
         if args.max_cycles:

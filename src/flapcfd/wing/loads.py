@@ -15,7 +15,7 @@ P F, a moment as -P M, P = diag(1, -1, 1)), and both wings together give
 
 Every function works on one instant or on arrays of instants: the loads
 carry the time axes in front of their last axis (length 3), and a batched
-:class:`~flapcfd.kinematics.FrameState` must have the same time axes.
+:class:`~flapcfd.wing.kinematics.FrameState` must have the same time axes.
 """
 
 from __future__ import annotations
@@ -25,10 +25,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from .kinematics import FrameState
+from flapcfd.wing.kinematics import FrameState
 
 if TYPE_CHECKING:
-    from .case import Reference
+    from flapcfd.case import Reference
 
 __all__ = ["body_loads", "mirror_loads", "both_wings", "st_c2", "coefficients"]
 

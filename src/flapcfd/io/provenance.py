@@ -14,7 +14,7 @@ import platform
 import h5py
 import numpy as np
 
-from . import __version__
+from flapcfd import __version__
 
 __all__ = ["FORMAT_VERSION", "stamp", "read_stamp", "h5_text"]
 

@@ -6,7 +6,7 @@ Each spanwise blade element of the right wing is a flat-plate section in the
 wing frame's x_w-z_w plane (x_w towards the leading edge, z_w = x_w × y_w),
 spanning x_w ∈ [-(1-a) c, a c] at y_w = r (a = ``wing.pitch_axis``).  Its
 velocity relative to the still air comes from the same rigid motion as the
-CFD's grid (:class:`flapcfd.kinematics.FrameState`, u_g = V + Ω × x), so the
+CFD's grid (:class:`flapcfd.wing.kinematics.FrameState`, u_g = V + Ω × x), so the
 flapping, the flip, the stroke-plane tilt, the hinge offset and the body's
 δu, δw and q all enter exactly as they do in the CFD.  With v = (v_x, v_z)
 the section-plane velocity of the pitch-axis point (the spanwise component is
@@ -30,7 +30,7 @@ ignored) and ρ = 1 (CFD units), per unit span:
 Translational and rotational forces act at ``centre_of_pressure`` (chord
 fraction behind the leading edge), the added-mass force at mid-chord; their
 moments about the hinge, with the force, go through
-:func:`flapcfd.loads.coefficients`, so the frames, the left wing's mirror
+:func:`flapcfd.wing.loads.coefficients`, so the frames, the left wing's mirror
 image and the coefficients are the CFD's.  Everything is vectorized over
 time samples × blade elements.
 """
@@ -44,14 +44,14 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from .config import ConfigError
-from .geometry import Planform
-from .kinematics import FlappingKinematics, FrameState
-from .loads import coefficients, st_c2
-from .results import RunResult, cycle_means
+from flapcfd.config import ConfigError
+from flapcfd.wing.geometry import Planform
+from flapcfd.wing.kinematics import FlappingKinematics, FrameState
+from flapcfd.wing.loads import coefficients, st_c2
+from flapcfd.results import RunResult, cycle_means
 
 if TYPE_CHECKING:
-    from .case import Case
+    from flapcfd.case import Case
 
 __all__ = [
     "CoefficientCurves",
@@ -79,7 +79,7 @@ TERMS = ("translational", "rotational", "added_mass")
 
 
 class Motion(Protocol):
-    """A wing-frame motion (:mod:`flapcfd.kinematics`)."""
+    """A wing-frame motion (:mod:`flapcfd.wing.kinematics`)."""
 
     @property
     def period(self) -> float | None: ...
@@ -236,7 +236,7 @@ class QuasiSteadyModel:
     @classmethod
     def from_case(cls, case: Case) -> QuasiSteadyModel:
         """The model of a case: its planform and pitch axis
-        (:class:`flapcfd.geometry.Planform`) and its ``[quasi_steady]``
+        (:class:`flapcfd.wing.geometry.Planform`) and its ``[quasi_steady]``
         table (keys and defaults in ``docs/case-files.md``)."""
         qs = case["quasi_steady"]
         return cls(
@@ -268,7 +268,7 @@ class QuasiSteadyModel:
         Parameters
         ----------
         motion : object with ``frame(t)``
-            The wing-frame motion (:mod:`flapcfd.kinematics`).
+            The wing-frame motion (:mod:`flapcfd.wing.kinematics`).
         t : array_like, shape (n_t,)
             CFD times.
 
@@ -337,7 +337,7 @@ class QuasiSteadyModel:
         Parameters
         ----------
         case_or_kinematics : Case or periodic motion
-            A case (its :class:`~flapcfd.kinematics.FlappingKinematics`) or
+            A case (its :class:`~flapcfd.wing.kinematics.FlappingKinematics`) or
             any motion with ``frame`` and a ``period``.
         samples_per_cycle : int, optional
             N; default the model's.
@@ -377,7 +377,7 @@ def blade_elements(planform: Planform, n: int) -> BladeElements:
 
     Parameters
     ----------
-    planform : flapcfd.geometry.Planform
+    planform : flapcfd.wing.geometry.Planform
         The wing's outline (units c̄), including its smooth closure at root
         and tip.
     n : int

@@ -41,7 +41,7 @@ import numpy as np
 import numpy.typing as npt
 
 if TYPE_CHECKING:
-    from .case import Case
+    from flapcfd.case import Case
 
 __all__ = [
     "FrameState",

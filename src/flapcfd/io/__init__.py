@@ -1,0 +1,8 @@
+"""Files of flapcfd: run files (histories, cycle means, checkpoints), grid
+files (HDF5, PLOT3D), flow-field files (XDMF) and the provenance stamp they
+all carry.
+
+Floor: may import :mod:`flapcfd.config`, :mod:`flapcfd.case`,
+:mod:`flapcfd.results` and :mod:`flapcfd.mesh` (for the grid it writes);
+never the solver.
+"""
