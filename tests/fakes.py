@@ -139,7 +139,7 @@ def fake_factory(r: float = 0.5 ** (1 / 8), default_steps: int = 8, rate: float 
     :class:`FakeSolver` (``opts`` go to it); coefficients are read off the
     fake's loads directly."""
 
-    def factory(case, level: str) -> Setup:
+    def factory(case, level: str, motion=None, threads: int = 0) -> Setup:
         spc = case["cfd"]["steps_per_cycle"] or default_steps
         dt = case.ref.tau_c / spc
         nodes = fake_nodes()

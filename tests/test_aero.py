@@ -1,25 +1,26 @@
 """The aerodynamic-model interface: evaluation points, the analytic stand-in,
 the CFD adapter's mapping of points onto cases, and the registry."""
 
-import importlib.util
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from derivs.aero import (
-    AERO_MODELS,
-    FORCES,
-    VARIABLES,
-    AeroUnavailableError,
-    AnalyticAero,
-    CFDAero,
+from derivs.aero import AERO_MODELS, AnalyticAero, CFDAero, make_model
+from derivs.aero_qs import QuasiSteadyAero
+
+from derivs.problem import (
+    CONTROL_NAMES,
     EvalPoint,
+    FORCES,
+    STABILITY_NAMES,
+    VARIABLES,
     derivative_name,
-    make_model,
+    kinematics_for,
 )
-from derivs.derivset import CONTROL_NAMES, STABILITY_NAMES
+from flapcfd.config import ConfigError
+from flapcfd.wing.kinematics import FlappingKinematics
 from flapcfd.results import cycle_means
 
 
@@ -102,8 +103,7 @@ def test_standin_settings_identify_it(hoverfly_case):
     assert a.settings() != b.settings()
 
 
-def test_cfd_adapter_maps_points_onto_cases(hoverfly_case, tmp_path, monkeypatch):
-    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: object())
+def test_cfd_adapter_maps_points_onto_cases(hoverfly_case, tmp_path):
     m = CFDAero(hoverfly_case, "tiny", tmp_path)
     p = EvalPoint.from_case(hoverfly_case).perturbed("Phi", math.radians(4.0)).perturbed(
         "q", 0.2).perturbed("alpha2", math.radians(1.0))
@@ -120,16 +120,10 @@ def test_cfd_adapter_maps_points_onto_cases(hoverfly_case, tmp_path, monkeypatch
     assert m.settings()["level"] == "tiny"
 
 
-def test_cfd_unavailable_is_a_clear_error(hoverfly_case, tmp_path, monkeypatch):
-    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None)
-    with pytest.raises(AeroUnavailableError, match="flapcfd.solver.run.*--aero analytic"):
-        make_model("cfd", hoverfly_case, None, tmp_path)
-
-
 def test_registry(hoverfly_case, tmp_path):
     assert {"cfd", "quasi-steady", "analytic"} <= set(AERO_MODELS)
     assert make_model("analytic", hoverfly_case, None, tmp_path).name == "analytic"
-    with pytest.raises(AeroUnavailableError, match="unknown aerodynamic model 'xfoil'"):
+    with pytest.raises(ConfigError, match="unknown aerodynamic model 'xfoil'"):
         make_model("xfoil", hoverfly_case, None, tmp_path)
 
 
@@ -137,12 +131,14 @@ def test_cfd_adapter_restarts(hoverfly_case, tmp_path, monkeypatch):
     """A new point starts from the flow it is given; a point whose run file
     exists (an attempt cut short) continues from that file's checkpoint, and
     starts again if the file cannot be continued."""
-    run = pytest.importorskip("flapcfd.solver.run")
+    from flapcfd.solver import run
+
     calls = []
 
     def fake_run_case(case, level=None, out=None, restart=None, initial_flow=None,
-                      progress=None):
+                      progress=None, motion=None, threads=0):
         calls.append({"out": out, "restart": restart, "initial_flow": initial_flow})
+        assert motion == kinematics_for(m.case, p) and threads == 3
         if restart is not None and Path(restart).read_text() == "broken":
             raise run.RestartMismatch(f"{restart}: the run file holds no checkpoint")
         Path(out).write_text("run file")
@@ -151,14 +147,57 @@ def test_cfd_adapter_restarts(hoverfly_case, tmp_path, monkeypatch):
     monkeypatch.setattr(run, "run_case", fake_run_case)
     m = CFDAero(hoverfly_case, "smoke", tmp_path)
     p = EvalPoint.from_case(hoverfly_case).perturbed("w", 0.05)
-    m.evaluate(p, restart="flow.h5")
+    m.evaluate(p, restart="flow.h5", threads=3)
     out = m.run_file(p)
     assert calls[-1] == {"out": out, "restart": None, "initial_flow": "flow.h5"}
-    m.evaluate(p, restart="flow.h5")
+    m.evaluate(p, restart="flow.h5", threads=3)
     assert calls[-1] == {"out": out, "restart": out, "initial_flow": None}
     out.write_text("broken")
     lines = []
-    r = m.evaluate(p, restart="flow.h5", progress=lines.append)
+    r = m.evaluate(p, restart="flow.h5", progress=lines.append, threads=3)
     assert calls[-2]["restart"] == out and calls[-1]["initial_flow"] == "flow.h5"
     assert "starting again" in lines[0]
     assert r.meta["model"] == "analytic"  # whatever run_case returned comes back
+
+
+def _busy_point(case):
+    return EvalPoint.from_case(case).perturbed("Phi", math.radians(3.0)).perturbed(
+        "alpha1", math.radians(-2.0)).perturbed("alpha2", math.radians(1.5)).perturbed(
+        "phi_bar", math.radians(2.5)).perturbed("u", 0.05).perturbed("w", -0.04).perturbed(
+        "q", 0.3)
+
+
+def test_both_models_fly_one_kinematics(hoverfly_case, tmp_path):
+    """The CFD and the quasi-steady model turn a point into its wing motion by
+    one function; the case the CFD records for the point describes the same
+    motion (to rounding through degrees)."""
+    p = _busy_point(hoverfly_case)
+    kin = kinematics_for(hoverfly_case, p)
+    cfd = CFDAero(hoverfly_case, "smoke", tmp_path)
+    recorded = FlappingKinematics.from_case(cfd.case_for(p))
+    for s in np.linspace(0.0, 1.0, 17):
+        a, b = kin.frame(s * kin.tau_c), recorded.frame(s * kin.tau_c)
+        for name in ("R_bw", "origin_b", "V", "Omega", "dV", "dOmega"):
+            np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=1e-12,
+                                       err_msg=name)
+    qs = QuasiSteadyAero(hoverfly_case)
+    assert qs.evaluate(p).X == qs.model.evaluate(kin).X
+
+
+def test_store_identity_is_the_physics_signature(hoverfly_case, tmp_path):
+    """The run store reuses CFD runs by the same signature the restart check
+    uses: run controls and [quasi_steady] do not change it, the flow's keys do."""
+    base = CFDAero(hoverfly_case, "smoke", tmp_path).settings()
+    same = [hoverfly_case.with_values(cfd={"max_cycles": 20, "periodic_tolerance": 0.001}),
+            hoverfly_case.with_values(quasi_steady={"cl_rate": 2.5}),
+            hoverfly_case.with_values(case={"name": "renamed"})]
+    for c in same:
+        assert CFDAero(c, "smoke", tmp_path).settings() == base
+    for change in ({"cfd": {"beta": 20.0}}, {"fluid": {"kinematic_viscosity_m2_s": 1.6e-5}},
+                   {"wing": {"pitch_axis": 0.3}}):
+        assert CFDAero(hoverfly_case.with_values(**change), "smoke", tmp_path).settings() != base
+    assert CFDAero(hoverfly_case, "coarse", tmp_path).settings() != base
+    # what each point sets never identifies the runs
+    moved = hoverfly_case.with_values(kinematics={"alpha_d_deg": 20.0},
+                                      controls={"delta_alpha2_deg": 1.0})
+    assert CFDAero(moved, "smoke", tmp_path).settings() == base

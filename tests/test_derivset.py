@@ -8,13 +8,18 @@ import numpy as np
 import pytest
 
 from derivs.derivset import (
-    CONTROL_NAMES,
-    STABILITY_NAMES,
+
     DerivativeSet,
+
     derivative_set_from_text,
+
     load_derivative_set,
+
     read_derivative_set_h5,
+
 )
+
+from derivs.problem import CONTROL_NAMES, STABILITY_NAMES
 from flapcfd.config import ConfigError
 from flapcfd.io.provenance import stamp
 

@@ -15,10 +15,19 @@ import h5py
 import numpy as np
 import pytest
 
-from derivs.aero import FORCES, VARIABLES, AnalyticAero, EvalPoint, derivative_name
+from derivs.aero import AnalyticAero
+
+from derivs.problem import (
+    CONTROL_NAMES,
+    EvalPoint,
+    FORCES,
+    STABILITY_NAMES,
+    VARIABLES,
+    derivative_name,
+)
 from derivs.case import derivs_case
 from derivs.cli import main
-from derivs.derivset import CONTROL_NAMES, STABILITY_NAMES, read_derivative_set_h5
+from derivs.derivset import read_derivative_set_h5
 from derivs.pipeline import run_pipeline
 from derivs.store import RunStore, StoreLockedError, StoreMismatchError
 from derivs.trim import TrimError
@@ -36,8 +45,9 @@ class Counting:
         self.name, self.description = model.name, model.description
         self.points = []
 
-    def evaluate(self, point, restart=None, progress=None):
+    def evaluate(self, point, restart=None, progress=None, threads=0):
         self.points.append(point)
+        self.threads = threads
         return self.model.evaluate(point, restart, progress)
 
     def settings(self):
@@ -256,7 +266,7 @@ def test_mpi_gives_the_serial_derivatives(hoverfly_case, tmp_path, default_run):
     (2, 0, 9, 8, 1),   # more ranks than threads: never zero
 ])
 def test_evaluation_threads_split_the_pool(pool, running, queued, ranks, expected):
-    from derivs.pipeline import evaluation_threads
+    from derivs.parallel import evaluation_threads
 
     assert evaluation_threads(pool, running, queued, ranks) == expected
 
@@ -300,7 +310,7 @@ class FailingAfter(Counting):
         super().__init__(model)
         self.n = n
 
-    def evaluate(self, point, restart=None, progress=None):
+    def evaluate(self, point, restart=None, progress=None, threads=0):
         if len(self.points) == self.n:
             raise RuntimeError("killed")
         return super().evaluate(point, restart, progress)

@@ -3,7 +3,9 @@ model's results, term by term (here the analytic stand-in plays the CFD)."""
 
 import pytest
 
-from derivs.aero import AnalyticAero, EvalPoint
+from derivs.aero import AnalyticAero
+
+from derivs.problem import EvalPoint
 from derivs.aero_qs import QuasiSteadyAero
 from derivs.case import derivs_case
 from derivs.pipeline import run_pipeline

@@ -253,7 +253,7 @@ def qs_equilibrium(hoverfly_case):
 def test_quasi_steady_trim(qs_equilibrium, hoverfly_case):
     """The quasi-steady equilibrium: lower angles of attack than the CFD's 33°
     (the fit lifts more), φ̄ close to the published 2.4°."""
-    from derivs.aero import EvalPoint
+    from derivs.problem import EvalPoint
     from derivs.aero_qs import QuasiSteadyAero
 
     a_d, a_u, phi_bar = qs_equilibrium
@@ -268,7 +268,7 @@ def test_derivative_signs_match_the_published_ones(qs_equilibrium, hoverfly_case
     """Central differences at the quasi-steady equilibrium: the signs of the
     large published derivatives (|value| > 0.1, SPEC §9) except M_α2, which
     the quasi-steady model gets negative (docs/quasi-steady.md)."""
-    from derivs.aero import EvalPoint
+    from derivs.problem import EvalPoint
     from derivs.aero_qs import QuasiSteadyAero
 
     aero = QuasiSteadyAero(hoverfly_case)

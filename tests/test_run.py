@@ -111,7 +111,16 @@ def test_restart_may_change_run_control_keys(case, tmp_path):
     assert len(run(longer, restart=tmp_path / "a.h5").cycle_CV) == 3
 
 
+def test_restart_ignores_the_quasi_steady_table(case, tmp_path):
+    """[quasi_steady] never enters the flow: editing it between a kill and a
+    resume keeps the CFD checkpoint (it was deleted as a mismatch before)."""
+    run(case, cycles=1, out=tmp_path / "a.h5")
+    edited = case.with_values(quasi_steady={"cl_rate": 2.5})
+    assert len(run(edited, cycles=2, restart=tmp_path / "a.h5").cycle_CV) == 2
+
+
 @pytest.mark.parametrize("change, key", [
+    ({"cfd": {"beta": 20.0}}, "cfd.beta"),
     ({"kinematics": {"alpha_d_deg": 30.0}}, "kinematics.alpha_d_deg"),
     ({"cfd": {"level": "coarse"}}, "cfd.level"),
     ({"cfd": {"steps_per_cycle": 2 * N}}, "cfd.steps_per_cycle"),

@@ -5,8 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from derivs.aero import AnalyticAero, EvalPoint
+from derivs.aero import AnalyticAero
+
+from derivs.problem import EvalPoint
 from derivs.case import SERIES_KEYS, derivs_case
+from derivs.pipeline import requested_start
 from derivs.fit import fit_polynomial
 from derivs.series import build_series, derivative_set, series_points
 from flapcfd.case import case_from_text
@@ -67,7 +70,7 @@ def test_series_about_equilibrium_give_the_model_derivatives(hoverfly_case):
 def test_default_tables(hoverfly_case):
     d = derivs_case(hoverfly_case)
     assert d.trim.tolerance == 0.01 and d.trim.method == "broyden" and d.trim.start == "case"
-    assert d.trim_start() == EvalPoint.from_case(hoverfly_case)
+    assert requested_start(d) == EvalPoint.from_case(hoverfly_case)
     assert d.trim.steps == pytest.approx((math.radians(2.0),) * 3)
     assert d.series.fit_order == 2
     assert d.series.offsets["u"] == (-0.1, -0.05, 0.05, 0.1)
@@ -137,7 +140,7 @@ def test_table_errors_name_file_and_key(hoverfly_case, extra, message):
 
 
 def test_series_keys_cover_every_variable():
-    from derivs.aero import VARIABLES
+    from derivs.problem import VARIABLES
 
     assert tuple(SERIES_KEYS) == VARIABLES
 

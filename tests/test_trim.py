@@ -8,7 +8,9 @@ import h5py
 import numpy as np
 import pytest
 
-from derivs.aero import AnalyticAero, EvalPoint
+from derivs.aero import AnalyticAero
+
+from derivs.problem import EvalPoint
 from derivs.case import TrimSettings
 from derivs.trim import trim, trim_request
 

@@ -34,8 +34,8 @@ from flapcfd.case import case_from_text
 from tools.markdown import update_section
 from flapcfd.io.provenance import h5_text
 
-from derivs.aero import VARIABLES
-from derivs.derivset import CONTROL_NAMES, STABILITY_NAMES, DerivativeSet, load_derivative_set
+from derivs.problem import CONTROL_NAMES, STABILITY_NAMES, VARIABLES
+from derivs.derivset import DerivativeSet, load_derivative_set
 from derivs.linear import LinearAnalysis, analyze
 from derivs.pipeline import _START_TEXT
 from derivs.report import _CONTROL_VARS, _derivative_rows, _md_table, published_set_for

@@ -34,9 +34,9 @@ from flapcfd.case import Case, case_from_text
 from tools.markdown import update_section
 from flapcfd.io.provenance import h5_text
 
-from derivs.aero import EvalPoint
+from derivs.problem import CONTROL_NAMES, EvalPoint, STABILITY_NAMES
 from derivs.aero_qs import QuasiSteadyAero
-from derivs.derivset import CONTROL_NAMES, STABILITY_NAMES, DerivativeSet, load_derivative_set
+from derivs.derivset import DerivativeSet, load_derivative_set
 from derivs.linear import LinearAnalysis
 from derivs.report import _md_table, _reference_label, published_set_for
 from derivs.store import read_stored_run

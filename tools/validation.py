@@ -41,7 +41,7 @@ from tools import markdown
 from flapcfd.case import Case, load_case
 from flapcfd.io.runfile import read_record, read_run
 from flapcfd.results import RunResult
-from flapcfd.solver.run import ProgressFn, make_setup, run_case
+from flapcfd.solver.run import ProgressFn, run_case
 
 __all__ = [
     "HoverLevel",
@@ -322,7 +322,7 @@ def revolving_study(case: Case, alphas: Sequence[float], level: str, workdir: Pa
         motion = RevolvingWing(alpha=alpha, r2=r2, ramp_time=ramp_time)
         res = _run_or_reuse(
             case, level, workdir / f"revolving-{level}-{math.degrees(alpha):g}.h5", progress,
-            fresh, cycles=cycles, setup_factory=lambda c, lv, m=motion: make_setup(c, lv, m),
+            fresh, cycles=cycles, motion=motion,
             progress_every=24)
         t = res.t * res.meta["tau_c"]
         CL, CD = lift_drag(motion, t, res.meta["F_w"], ref.S / ref.c**2, r2)

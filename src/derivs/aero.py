@@ -23,161 +23,28 @@ import importlib.util
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
-from flapcfd.case import Case
+from flapcfd.case import Case, physics_signature
+from flapcfd.config import ConfigError
 from flapcfd.results import RunResult, cycle_means
 
-from derivs.derivset import CONTROL_SUFFIX
+from derivs.problem import FORCES, VARIABLES, EvalPoint, derivative_name, kinematics_for
 
 __all__ = [
-    "EvalPoint",
     "AeroModel",
-    "AeroUnavailableError",
     "AnalyticAero",
     "CFDAero",
     "AERO_MODELS",
     "make_model",
-    "VARIABLES",
-    "FORCES",
-    "derivative_name",
 ]
 
-#: The seven quantities one series varies, in the order of the derivative
-#: tables: body motion (u+, w+, q+) then controls (Delta Phi, Delta alpha1,
-#: Delta phi_bar, Delta alpha2, radians).
-VARIABLES = ("u", "w", "q", "Phi", "alpha1", "phi_bar", "alpha2")
-
-#: Suffix of each variable in the derivative names (``Xu``, ``Ma1``, ...).
-_SUFFIX = {"u": "u", "w": "w", "q": "q", **CONTROL_SUFFIX}
-#: The cycle-mean force and moment components of every evaluation.
-FORCES = ("X", "Z", "M")
 
 ProgressFn = Callable[[str], None]
-
-# Absolute resolution of the store key: inputs are radians, U and q t_w, all
-# of order one, so 12 decimals keep distinct runs apart while absorbing the
-# last-bit differences of recomputed floats.
-_KEY_DECIMALS = 12
-
-
-def derivative_name(force: str, variable: str) -> str:
-    """Name of a derivative in the tables, e.g. ``("M", "alpha1") -> "Ma1"``."""
-    return force + _SUFFIX[variable]
-
-
-@dataclass(frozen=True)
-class EvalPoint:
-    """Inputs of one aerodynamic evaluation (radians, U and q t_w units).
-
-    ``alpha_d``, ``alpha_u`` are the downstroke and upstroke angles of attack,
-    ``phi_bar`` the mean stroke angle (positive towards the tail), ``Phi`` the
-    stroke amplitude; ``u_plus``, ``w_plus`` the steady body velocity
-    perturbations over U and ``q_plus`` the steady pitch rate times t_w.
-    """
-
-    alpha_d: float
-    alpha_u: float
-    phi_bar: float
-    Phi: float
-    u_plus: float = 0.0
-    w_plus: float = 0.0
-    q_plus: float = 0.0
-
-    @classmethod
-    def from_case(cls, case: Case) -> EvalPoint:
-        """The point a case file describes: kinematics plus its controls and body motion."""
-        kin, ctl, body = case["kinematics"], case["controls"], case["body_motion"]
-        base = cls(
-            alpha_d=math.radians(kin["alpha_d_deg"]),
-            alpha_u=math.radians(kin["alpha_u_deg"]),
-            phi_bar=math.radians(kin["phi_bar_deg"]),
-            Phi=math.radians(kin["stroke_amplitude_deg"]),
-            u_plus=body["u_plus"],
-            w_plus=body["w_plus"],
-            q_plus=body["q_plus"],
-        )
-        return base.with_controls(*(math.radians(ctl[f"delta_{n}_deg"])
-                                    for n in ("Phi", "alpha1", "phi_bar", "alpha2")))
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> EvalPoint:
-        """Inverse of :meth:`as_dict` (extra keys are ignored)."""
-        return cls(**{f.name: float(d[f.name]) for f in fields(cls)})
-
-    def as_dict(self) -> dict[str, float]:
-        """The inputs by name."""
-        return asdict(self)
-
-    def as_array(self) -> np.ndarray:
-        """The inputs as a vector in field order."""
-        return np.array([getattr(self, f.name) for f in fields(self)])
-
-    def key(self) -> str:
-        """Canonical text naming this point in the run store.
-
-        Every input rounded to 1e-12 (absolute), so that the same point
-        recomputed along another arithmetic path gets the same key.
-        """
-        parts = []
-        for f in fields(self):
-            v = round(getattr(self, f.name), _KEY_DECIMALS) + 0.0  # + 0.0 turns -0.0 into 0.0
-            text = f"{v:.{_KEY_DECIMALS}f}".rstrip("0").rstrip(".")
-            parts.append(f"{f.name}={text}")
-        return ",".join(parts)
-
-    def with_controls(
-        self,
-        delta_Phi: float = 0.0,
-        delta_alpha1: float = 0.0,
-        delta_phi_bar: float = 0.0,
-        delta_alpha2: float = 0.0,
-    ) -> EvalPoint:
-        """Apply controls (radians, SPEC §3): Δα1 adds to both angles of
-        attack, Δα2 adds to αd and subtracts from αu."""
-        return replace(
-            self,
-            alpha_d=self.alpha_d + delta_alpha1 + delta_alpha2,
-            alpha_u=self.alpha_u + delta_alpha1 - delta_alpha2,
-            phi_bar=self.phi_bar + delta_phi_bar,
-            Phi=self.Phi + delta_Phi,
-        )
-
-    def perturbed(self, variable: str, value: float) -> EvalPoint:
-        """This point with one of :data:`VARIABLES` changed by ``value``."""
-        if variable in ("u", "w", "q"):
-            name = f"{variable}_plus"
-            return replace(self, **{name: getattr(self, name) + value})
-        if variable in ("Phi", "alpha1", "phi_bar", "alpha2"):
-            return self.with_controls(**{f"delta_{variable}": value})
-        raise KeyError(f"unknown variable {variable!r}; known: {', '.join(VARIABLES)}")
-
-    def variable_offsets(self, origin: EvalPoint) -> np.ndarray:
-        """This point's offsets from ``origin`` in :data:`VARIABLES` order
-        (u+, w+, q+, ΔΦ, Δα1, Δφ̄, Δα2): the inverse of :meth:`perturbed`."""
-        dd = self.alpha_d - origin.alpha_d
-        du = self.alpha_u - origin.alpha_u
-        return np.array([
-            self.u_plus - origin.u_plus,
-            self.w_plus - origin.w_plus,
-            self.q_plus - origin.q_plus,
-            self.Phi - origin.Phi,
-            0.5 * (dd + du),
-            self.phi_bar - origin.phi_bar,
-            0.5 * (dd - du),
-        ])
-
-    def describe(self) -> str:
-        """Short human-readable form (degrees) for progress lines."""
-        text = ", ".join(f"{n} {math.degrees(getattr(self, n)):.3f}"
-                         for n in ("alpha_d", "alpha_u", "phi_bar", "Phi")) + " deg"
-        motion = [f"{n} {getattr(self, n):+.4g}" for n in ("u_plus", "w_plus", "q_plus")
-                  if getattr(self, n) != 0.0]
-        return text + ("; " + ", ".join(motion) if motion else "")
 
 
 class AeroModel(Protocol):
@@ -189,7 +56,8 @@ class AeroModel(Protocol):
     run, whose flow it may start from (models without checkpoints ignore
     it); a model that writes one puts its path in
     ``RunResult.meta["checkpoint"]``.  ``progress`` receives one line of text
-    at a time.  :meth:`settings` returns what fixes the model's answers
+    at a time; ``threads`` is the evaluation's share of numba's threads
+    (models that run no kernels ignore it).  :meth:`settings` returns what fixes the model's answers
     besides the point (level, solver settings, parameters),
     JSON-serialisable: runs stored under other settings are never reused.
     """
@@ -198,9 +66,11 @@ class AeroModel(Protocol):
     description: str
 
     def evaluate(
-        self, point: EvalPoint, restart: str | None = None, progress: ProgressFn | None = None
+        self, point: EvalPoint, restart: str | None = None, progress: ProgressFn | None = None,
+        threads: int = 0,
     ) -> RunResult:
-        """Cycle-mean forces and histories at ``point``, run until periodic."""
+        """Cycle-mean forces and histories at ``point``, run until periodic,
+        on ``threads`` numba threads (0: all; :mod:`flapcfd.threads`)."""
         ...
 
     def settings(self) -> dict[str, Any]:
@@ -208,18 +78,19 @@ class AeroModel(Protocol):
         ...
 
 
-class AeroUnavailableError(RuntimeError):
-    """The chosen aerodynamic model cannot be used here (not built yet)."""
+#: What each evaluation point sets itself, and so never identifies a model's
+#: runs: the angles of attack and mean stroke angle, the controls and the
+#: body motion (:meth:`CFDAero.case_for`).
+_POINT_KEYS = {"kinematics": ("alpha_d_deg", "alpha_u_deg", "phi_bar_deg"),
+               "controls": None, "body_motion": None}
 
 
-def _physics_tables(case: Case) -> dict[str, Any]:
-    """The case tables that fix every evaluation besides the point itself."""
-    keep = ("insect", "wing", "fluid", "cfd")
-    out = {t: dict(case[t]) for t in keep}
-    kin = dict(case["kinematics"])
-    for k in ("alpha_d_deg", "alpha_u_deg", "phi_bar_deg"):  # given by each point
-        kin.pop(k)
-    out["kinematics"] = kin
+def _without_point(signature: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    out = {}
+    for table, vals in signature.items():
+        keys = _POINT_KEYS.get(table, ())
+        if keys is not None:
+            out[table] = {k: v for k, v in vals.items() if k not in keys}
     return out
 
 
@@ -330,7 +201,8 @@ class AnalyticAero:
         return self._named(self.D + np.einsum("kij,j->ki", self.H, v) + 3.0 * self.C * v**2)
 
     def evaluate(
-        self, point: EvalPoint, restart: str | None = None, progress: ProgressFn | None = None
+        self, point: EvalPoint, restart: str | None = None, progress: ProgressFn | None = None,
+        threads: int = 0,
     ) -> RunResult:
         """Synthetic periodic histories whose cycle means are :meth:`forces`.
 
@@ -369,37 +241,28 @@ class AnalyticAero:
 class CFDAero:
     """The flow solver behind the interface: one CFD run per point.
 
-    Each point becomes a case (``Case.with_values``: the angles of attack
-    and mean stroke angle in ``[kinematics]``, ΔΦ in ``[controls]`` so that
-    the reference speed U, and with it the time step, stays the case's, the
-    motion in ``[body_motion]``) run by ``flapcfd.solver.run.run_case`` until
-    periodic.  Its run file, ``workdir/<hash of the key>.h5``, holds the
-    checkpoints: a run cut short by a kill continues from its last one, and a
-    new point starts from the flow of the nearest finished periodic run
-    (``restart``).
-
-    Raises
-    ------
-    AeroUnavailableError
-        When ``flapcfd.solver.run`` does not exist in this installation.
+    The run flies the point's kinematics (:func:`derivs.problem.kinematics_for`,
+    the same motion the quasi-steady model flies) and records the point as a
+    case (:meth:`case_for`: the angles of attack and mean stroke angle in
+    ``[kinematics]``, ΔΦ in ``[controls]`` so that the reference speed U, and
+    with it the time step, stays the case's, the motion in ``[body_motion]``)
+    for provenance and the restart check.  Its run file,
+    ``workdir/<hash of the key>.h5``, holds the checkpoints: a run cut short
+    by a kill continues from its last one, and a new point starts from the
+    flow of the nearest finished periodic run (``restart``).
     """
 
     name = "cfd"
     description = "CFD: the flapcfd Navier-Stokes solver, one periodic run per point"
 
     def __init__(self, case: Case, level: str | None, workdir: Path) -> None:
-        if importlib.util.find_spec("flapcfd.solver.run") is None:
-            raise AeroUnavailableError(
-                "--aero cfd: the CFD solver (module flapcfd.solver.run) is not available in this "
-                "installation yet; use --aero analytic to exercise the pipeline"
-            )
-        self.case = case
         self.level = level or case["cfd"]["level"]
+        self.case = case.with_values(cfd={"level": self.level})
         self.workdir = Path(workdir)
         self._ref_Phi = math.radians(case["kinematics"]["stroke_amplitude_deg"])
 
     def case_for(self, point: EvalPoint) -> Case:
-        """The case that runs ``point``."""
+        """The case that records ``point`` (its run file's ``/input/case``)."""
         return self.case.with_values(
             kinematics={
                 "alpha_d_deg": math.degrees(point.alpha_d),
@@ -413,7 +276,6 @@ class CFDAero:
                 "delta_alpha2_deg": 0.0,
             },
             body_motion={"u_plus": point.u_plus, "w_plus": point.w_plus, "q_plus": point.q_plus},
-            cfd={"level": self.level},
         )
 
     def run_file(self, point: EvalPoint) -> Path:
@@ -421,29 +283,34 @@ class CFDAero:
         return self.workdir / (hashlib.sha1(point.key().encode()).hexdigest()[:16] + ".h5")
 
     def evaluate(
-        self, point: EvalPoint, restart: str | None = None, progress: ProgressFn | None = None
+        self, point: EvalPoint, restart: str | None = None, progress: ProgressFn | None = None,
+        threads: int = 0,
     ) -> RunResult:
         """Run the CFD at ``point`` until periodic, from the flow in ``restart``
         (or from rest), or on from this point's own checkpoint if an earlier
-        attempt was cut short."""
-        run = importlib.import_module("flapcfd.solver.run")
+        attempt was cut short; on ``threads`` numba threads (0: all)."""
+        from flapcfd.solver import run  # the solver (numba) only when a CFD run is asked for
+
         self.workdir.mkdir(parents=True, exist_ok=True)
         out = self.run_file(point)
         case = self.case_for(point)
+        common = dict(level=self.level, out=out, progress=progress,
+                      motion=kinematics_for(self.case, point), threads=threads)
         if out.exists():
             try:
-                return run.run_case(case, level=self.level, out=out, restart=out,
-                                    progress=progress)
+                return run.run_case(case, restart=out, **common)
             except (run.RestartMismatch, OSError) as exc:
                 if progress is not None:
                     progress(f"cannot continue the earlier attempt ({exc}); starting again")
                 out.unlink()
-        return run.run_case(case, level=self.level, out=out, initial_flow=restart,
-                            progress=progress)
+        return run.run_case(case, initial_flow=restart, **common)
 
     def settings(self) -> dict[str, Any]:
-        """Level and every case table that fixes a run besides the point."""
-        return {"model": self.name, "level": self.level, "case": _physics_tables(self.case)}
+        """What identifies every run besides its point: the case's
+        :func:`flapcfd.case.physics_signature` (level included) without the
+        keys each point sets."""
+        return {"model": self.name, "level": self.level,
+                "flow": _without_point(physics_signature(self.case))}
 
 
 ModelFactory = Callable[[Case, "str | None", Path], AeroModel]
@@ -457,10 +324,16 @@ AERO_MODELS: dict[str, ModelFactory] = {
 
 
 def make_model(name: str, case: Case, level: str | None, workdir: Path) -> AeroModel:
-    """Build the model registered as ``name``; unknown names list the known ones."""
+    """Build the model registered as ``name``.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown name, listing the known ones.
+    """
     try:
         factory = AERO_MODELS[name]
     except KeyError:
-        raise AeroUnavailableError(
+        raise ConfigError(
             f"unknown aerodynamic model {name!r}; known: {', '.join(AERO_MODELS)}") from None
     return factory(case, level, workdir)

@@ -3,10 +3,9 @@ interface (``--aero quasi-steady``), and the quasi-steady equilibrium as a
 first guess for the CFD trim.
 
 The model is :class:`flapcfd.wing.quasisteady.QuasiSteadyModel`; each
-:class:`~derivs.aero.EvalPoint` becomes the same
-:class:`~flapcfd.wing.kinematics.FlappingKinematics` a CFD run of that point
-would use (the case's reference speed U and τ_c, the point's angles,
-amplitude and body motion), so the two backends see identical wing motions.
+:class:`~derivs.problem.EvalPoint` becomes its wing motion through
+:func:`derivs.problem.kinematics_for`, the function the CFD's runs use too,
+so the two backends see identical wing motions.
 """
 
 from __future__ import annotations
@@ -17,11 +16,12 @@ from pathlib import Path
 from typing import Any
 
 from flapcfd.case import Case
-from flapcfd.wing.kinematics import FlappingKinematics
 from flapcfd.wing.quasisteady import QuasiSteadyModel
 from flapcfd.results import RunResult
 
-from derivs.aero import EvalPoint, ProgressFn
+from derivs.aero import ProgressFn
+
+from derivs.problem import EvalPoint, kinematics_for
 from derivs.case import derivs_case
 from derivs.trim import TrimError, trim
 
@@ -47,21 +47,14 @@ class QuasiSteadyAero:
     def __init__(self, case: Case, level: str | None = None, workdir: Path | None = None) -> None:
         self.case = case
         self.model = QuasiSteadyModel.from_case(case)
-        self._kinematics = FlappingKinematics.from_case(case)
-
-    def kinematics_for(self, point: EvalPoint) -> FlappingKinematics:
-        """The wing motion of ``point`` (as ``CFDAero.case_for`` would make it)."""
-        return replace(
-            self._kinematics, Phi=point.Phi, phi_bar=point.phi_bar, alpha_d=point.alpha_d,
-            alpha_u=point.alpha_u, u_plus=point.u_plus, w_plus=point.w_plus,
-            q=point.q_plus / self._kinematics.tau_c,
-        )
 
     def evaluate(
-        self, point: EvalPoint, restart: str | None = None, progress: ProgressFn | None = None
+        self, point: EvalPoint, restart: str | None = None, progress: ProgressFn | None = None,
+        threads: int = 0,
     ) -> RunResult:
-        """One periodic cycle at ``point`` (``restart`` is ignored: no memory)."""
-        result = self.model.evaluate(self.kinematics_for(point))
+        """One periodic cycle at ``point`` flying :func:`derivs.problem.kinematics_for`
+        (``restart`` and ``threads`` are ignored: no memory, no kernels)."""
+        result = self.model.evaluate(kinematics_for(self.case, point))
         if progress is not None:
             progress(f"quasi-steady: X+ {result.X:+.5f}, Z+ {result.Z:+.5f}, M+ {result.M:+.5f}")
         return result

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -25,14 +24,13 @@ from flapcfd.case import CASE_SCHEMA, DERIVS_TABLES, Case, load_case
 from flapcfd.config import ConfigError, Field, Table, schema_doc, validate
 
 from derivs import derivset
-from derivs.aero import VARIABLES, EvalPoint
+from derivs.problem import VARIABLES
+from derivs.trim import TRIM_START_NAMES, TrimSettings
 from derivs.linear import CONTROLS, AnalysisSettings
 
 __all__ = [
     "DERIVS_SCHEMA",
     "SERIES_KEYS",
-    "TRIM_STARTS",
-    "TrimSettings",
     "SeriesSettings",
     "DerivsCase",
     "derivs_case",
@@ -42,7 +40,7 @@ __all__ = [
 
 F = Field
 
-#: Key of each varied quantity in ``[series]``, in :data:`derivs.aero.VARIABLES` order.
+#: Key of each varied quantity in ``[series]``, in :data:`derivs.problem.VARIABLES` order.
 SERIES_KEYS = {
     "u": "u_plus",
     "w": "w_plus",
@@ -58,23 +56,6 @@ _ANALYSIS_DEFAULTS = AnalysisSettings()
 
 def _poles_rows(poles: tuple[complex, ...]) -> list[list[float]]:
     return [[p.real, p.imag] for p in poles]
-
-
-def _quasi_steady_start(case: Case) -> EvalPoint:
-    """The case's point in hover with the quasi-steady equilibrium's αd, αu, φ̄."""
-    from derivs.aero_qs import quasi_steady_initial_guess  # aero_qs builds on this module
-
-    alpha_d, alpha_u, phi_bar = quasi_steady_initial_guess(case)
-    return replace(EvalPoint.from_case(case), alpha_d=alpha_d, alpha_u=alpha_u, phi_bar=phi_bar)
-
-
-#: ``[trim] start``: the point each rule asks the trim to start from.  Both
-#: keep the case's stroke amplitude Φ (with its ``[controls]``) and body
-#: motion (zero: :func:`derivs_case` refuses any other).
-TRIM_STARTS: dict[str, Callable[[Case], EvalPoint]] = {
-    "case": EvalPoint.from_case,
-    "quasi-steady": _quasi_steady_start,
-}
 
 
 DERIVS_SCHEMA: dict[str, Table] = {
@@ -117,7 +98,7 @@ DERIVS_SCHEMA: dict[str, Table] = {
                 "finished trim asked for another path (start, method, steps or max_step_deg) "
                 "the trim starts from that trim's stored run with the smallest residual "
                 "instead (docs/pipeline.md)", default="case",
-                choices=tuple(TRIM_STARTS),
+                choices=TRIM_START_NAMES,
             ),
         },
         optional=True,
@@ -223,38 +204,9 @@ def _analysis_settings(t: dict[str, Any], source: str) -> AnalysisSettings:
 
 
 @dataclass(frozen=True)
-class TrimSettings:
-    """The ``[trim]`` table with angles in radians.
-
-    ``steps`` are the finite-difference steps in (Δα1, Δα2, Δφ̄); ``start``
-    names the starting guess, a key of :data:`TRIM_STARTS`.
-    """
-
-    tolerance: float = 0.01
-    max_iterations: int = 10
-    method: str = "broyden"
-    steps: tuple[float, float, float] = (math.radians(2.0),) * 3
-    max_step: float = math.radians(10.0)
-    start: str = "case"
-
-    @classmethod
-    def from_table(cls, t: dict[str, Any]) -> TrimSettings:
-        """From a validated ``[trim]`` table."""
-        return cls(
-            tolerance=t["tolerance"],
-            max_iterations=t["max_iterations"],
-            method=t["method"],
-            steps=tuple(math.radians(t[k]) for k in
-                        ("step_alpha1_deg", "step_alpha2_deg", "step_phi_bar_deg")),
-            max_step=math.radians(t["max_step_deg"]),
-            start=t["start"],
-        )
-
-
-@dataclass(frozen=True)
 class SeriesSettings:
     """The ``[series]`` table in code units: offsets of every variable of
-    :data:`derivs.aero.VARIABLES` (U, q t_w, radians), sorted, and the fit order."""
+    :data:`derivs.problem.VARIABLES` (U, q t_w, radians), sorted, and the fit order."""
 
     offsets: dict[str, tuple[float, ...]]
     fit_order: int = 2
@@ -304,17 +256,6 @@ class DerivsCase:
     def name(self) -> str:
         """The case's name."""
         return self.case.name
-
-    def trim_start(self) -> EvalPoint:
-        """The point the ``[trim] start`` rule asks the trim to start from.
-
-        Raises
-        ------
-        derivs.trim.TrimError
-            ``start = "quasi-steady"`` and the quasi-steady trim did not
-            converge.
-        """
-        return TRIM_STARTS[self.trim.start](self.case)
 
 
 def derivs_case(case: Case) -> DerivsCase:

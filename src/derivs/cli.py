@@ -54,9 +54,10 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from derivs.aero import AeroUnavailableError, make_model
+    from derivs.aero import make_model
     from derivs.case import load_derivs_case
-    from derivs.pipeline import PipelineError, default_output, mpi_world, run_pipeline, with_level
+    from derivs.parallel import PipelineError, mpi_world
+    from derivs.pipeline import default_output, run_pipeline, with_level
     from derivs.store import StoreLockedError, StoreMismatchError
     from derivs.trim import TrimError
 
@@ -67,8 +68,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else default_output(dcase.name, args.aero, args.level)
         model = make_model(args.aero, dcase.case, args.level, out.with_suffix(".runs"))
         result = run_pipeline(dcase, model, out, comm=comm)
-    except (AeroUnavailableError, StoreLockedError, StoreMismatchError, TrimError,
-            PipelineError) as exc:
+    except (StoreLockedError, StoreMismatchError, TrimError, PipelineError) as exc:
         if rank == 0:
             print(f"derivs: error: {exc}", file=sys.stderr)
         return 1

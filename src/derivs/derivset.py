@@ -45,12 +45,9 @@ from flapcfd.config import (
 )
 from flapcfd.io.provenance import h5_text
 
+from derivs.problem import CONTROL_NAMES, CONTROL_SUFFIX, STABILITY_NAMES
+
 __all__ = [
-    "STABILITY_NAMES",
-    "CONTROL_NAMES",
-    "CONTROL_SUFFIX",
-    "CONTROL_LABELS",
-    "STATE_LABELS",
     "INSECT_NAMES",
     "DerivativeSet",
     "load_derivative_set",
@@ -58,16 +55,6 @@ __all__ = [
     "read_derivative_set_h5",
 ]
 
-#: Stability derivatives, row by row of (X, Z, M) against (u+, w+, q+).
-STABILITY_NAMES = ("Xu", "Zu", "Mu", "Xw", "Zw", "Mw", "Xq", "Zq", "Mq")
-#: Suffix of each control (Phi, alpha1, phi_bar, alpha2) in the derivative names.
-CONTROL_SUFFIX = {"Phi": "Phi", "alpha1": "a1", "phi_bar": "phibar", "alpha2": "a2"}
-#: How the report tables and figures write the states and the controls.
-STATE_LABELS = {"u": "δu⁺", "w": "δw⁺", "q": "δq⁺", "theta": "δθ"}
-CONTROL_LABELS = {"Phi": "ΔΦ", "alpha1": "Δα1", "phi_bar": "Δφ̄", "alpha2": "Δα2"}
-#: Control derivatives per radian, (X, Z, M) against (Phi, alpha1, phi_bar, alpha2):
-#: XPhi, ZPhi, MPhi, Xa1, ..., Xphibar, ..., Ma2.
-CONTROL_NAMES = tuple(f + k for k in CONTROL_SUFFIX.values() for f in "XZM")
 #: The scaling quantities of SPEC §2 / §10.
 INSECT_NAMES = ("m_plus", "Iy_plus", "g_plus", "wingbeat_frequency_hz")
 

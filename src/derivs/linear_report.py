@@ -17,7 +17,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from derivs.derivset import CONTROL_LABELS, CONTROL_SUFFIX, STATE_LABELS, DerivativeSet
+from derivs.derivset import DerivativeSet
+
+from derivs.problem import CONTROL_LABELS, CONTROL_SUFFIX, STATE_LABELS
 from derivs.linear import CONTROLS, STATES, LinearAnalysis
 
 __all__ = [

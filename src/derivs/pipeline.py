@@ -21,11 +21,8 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 import time
-import traceback
-from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -33,10 +30,13 @@ from typing import Any
 
 import h5py
 
+from flapcfd.case import Case
 from flapcfd.results import RunResult
 
 from derivs import __version__
-from derivs.aero import VARIABLES, AeroModel, EvalPoint
+from derivs.aero import AeroModel
+from derivs.parallel import MPIExecutor, SerialExecutor, Task
+from derivs.problem import VARIABLES, EvalPoint
 from derivs.case import DerivsCase
 from derivs.derivset import DerivativeSet
 from derivs.linear import LinearAnalysis, analyze
@@ -46,52 +46,21 @@ from derivs.trim import Equilibrium, TrimError, trim, trim_request
 
 __all__ = [
     "PipelineResult",
-    "PipelineError",
     "run_pipeline",
-    "mpi_world",
-    "evaluation_threads",
     "default_output",
     "Progress",
     "trim_start",
+    "requested_start",
+    "TRIM_STARTS",
     "series_order",
 ]
 
 Log = Callable[[str], None]
 
-# Environment variables by which MPI launchers (MPICH/Hydra, Open MPI, PMIx)
-# announce a parallel start; without one of them MPI is never initialised.
-_LAUNCHER_VARS = ("PMI_SIZE", "PMI_RANK", "OMPI_COMM_WORLD_SIZE", "PMIX_RANK")
-_TAG_TASK, _TAG_RESULT = 1, 2
-
-
-class PipelineError(RuntimeError):
-    """An evaluation failed on another MPI rank."""
-
 
 def log_stderr(line: str) -> None:
     """Default progress sink: one line on standard error."""
     print(line, file=sys.stderr, flush=True)
-
-
-def mpi_world() -> Any | None:
-    """``MPI.COMM_WORLD`` when started by an MPI launcher with more than one
-    process, else ``None`` (and MPI is not initialised at all).
-
-    MPI is initialised here, not at import (``mpi4py.rc.initialize =
-    False``), so that only the commands that run in parallel start it.
-    """
-    if not any(v in os.environ for v in _LAUNCHER_VARS):
-        return None
-    import mpi4py
-
-    mpi4py.rc.initialize = False
-    mpi4py.rc.finalize = True
-    from mpi4py import MPI
-
-    if not MPI.Is_initialized():
-        MPI.Init()
-    comm = MPI.COMM_WORLD
-    return comm if comm.Get_size() > 1 else None
 
 
 def default_output(case_name: str, model_name: str, level: str | None = None) -> Path:
@@ -153,174 +122,6 @@ class Progress:
         total = f"{self.planned}" if self.exact else f"~{self.planned}"
         self.log(f"[derivs] evaluation {self.done}/{total} done: {label} ({wall:.1f} s, rank "
                  f"{rank}); {self._tail()}")
-
-
-# ---------------------------------------------------------------------------
-# executors: who evaluates the points of a batch
-
-Task = tuple[EvalPoint, str]  # point, label
-OnDone = Callable[[EvalPoint, str, RunResult, float, int], None]
-RestartFor = Callable[[EvalPoint], "str | None"]
-
-
-class SerialExecutor:
-    """Evaluates the points of a batch one after another in this process."""
-
-    rank, size = 0, 1
-
-    def __init__(self, model: AeroModel, log: Log) -> None:
-        self.model = model
-        self.log = log
-
-    def run(self, tasks: Sequence[Task], restart_for: RestartFor, on_done: OnDone) -> None:
-        """Evaluate every task, calling ``on_done`` as each finishes."""
-        for point, label in tasks:
-            t0 = time.monotonic()
-            result = self.model.evaluate(point, restart_for(point),
-                                         progress=lambda line: self.log(f"    {label}: {line}"))
-            on_done(point, label, result, time.monotonic() - t0, 0)
-
-    def close(self) -> None:
-        """Nothing to release."""
-
-
-def evaluation_threads(pool: int, running: int, queued: int, ranks: int) -> int:
-    """Numba threads for an evaluation about to start.
-
-    ``running`` evaluations are under way, this one starts and ``queued``
-    wait; ``ranks`` processes share ``pool`` threads (``NUMBA_NUM_THREADS``,
-    the same on every rank).  The evaluations that will run at once split the
-    pool: a lone evaluation (a trim step, the last point of a batch) gets all
-    of it, a full batch one thread per rank.  The count is fixed when the
-    evaluation starts.  Ranks on several machines count as sharing one, which
-    never oversubscribes a machine and may leave threads idle.
-    """
-    at_once = min(ranks, running + 1 + queued)
-    return max(1, pool // at_once)
-
-
-def _set_threads(n: int) -> None:
-    import numba
-
-    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
-
-
-class MPIExecutor:
-    """Spreads the points of a batch over the ranks of ``comm``.
-
-    Rank 0 (the caller of :meth:`run`) hands out one point at a time to the
-    other ranks, which run :meth:`serve`, and evaluates points itself in
-    between; while its own evaluation runs it collects the others' results
-    whenever the model reports progress.  Results come back to rank 0, which
-    passes them to ``on_done`` (the store) as they arrive.  Each evaluation
-    runs on :func:`evaluation_threads` numba threads.
-    """
-
-    def __init__(self, comm: Any, model: AeroModel, log: Log) -> None:
-        self.comm = comm
-        self.rank, self.size = comm.Get_rank(), comm.Get_size()
-        self.model = model
-        self.log = log
-        self._closed = False
-
-    # -- workers (rank > 0) ----------------------------------------------------
-    def serve(self) -> None:
-        """Evaluate the points rank 0 sends until it says stop."""
-        comm = self.comm
-        while True:
-            while not comm.Iprobe(source=0, tag=_TAG_TASK):
-                time.sleep(0.01)  # a blocking receive would spin a core
-            task = comm.recv(source=0, tag=_TAG_TASK)
-            if task is None:
-                return
-            point, label, restart, threads = task
-            _set_threads(threads)
-            t0 = time.monotonic()
-            try:
-                result = self.model.evaluate(
-                    point, restart, progress=lambda line: self.log(f"    [rank {self.rank}] "
-                                                                   f"{label}: {line}"))
-                msg = ("ok", point, label, result, time.monotonic() - t0)
-            except Exception:
-                msg = ("error", point, label, traceback.format_exc(), 0.0)
-            comm.send(msg, dest=0, tag=_TAG_RESULT)
-
-    # -- rank 0 ----------------------------------------------------------------
-    def run(self, tasks: Sequence[Task], restart_for: RestartFor, on_done: OnDone) -> None:
-        """Evaluate every task over all ranks, calling ``on_done`` as each finishes."""
-        from mpi4py import MPI
-
-        queue: deque[Task] = deque(tasks)
-        idle = list(range(self.size - 1, 0, -1))
-        busy: dict[int, str] = {}
-        errors: list[str] = []
-        status = MPI.Status()
-        import numba
-
-        pool = numba.config.NUMBA_NUM_THREADS
-
-        def threads(running: int) -> int:
-            return evaluation_threads(pool, running, len(queue), self.size)
-
-        def dispatch() -> None:
-            while idle and queue and not errors:
-                rank = idle.pop()
-                point, label = queue.popleft()
-                n = threads(len(busy))
-                self.comm.send((point, label, restart_for(point), n), dest=rank, tag=_TAG_TASK)
-                busy[rank] = label
-                self.log(f"[derivs] {label}: rank {rank}, {n} thread(s)")
-
-        def collect() -> None:
-            while self.comm.Iprobe(source=MPI.ANY_SOURCE, tag=_TAG_RESULT, status=status):
-                src = status.Get_source()
-                kind, point, label, payload, wall = self.comm.recv(source=src, tag=_TAG_RESULT)
-                del busy[src]
-                idle.append(src)
-                if kind == "ok":
-                    on_done(point, label, payload, wall, src)
-                else:
-                    errors.append(f"evaluation {label} failed on rank {src}:\n{payload}")
-                dispatch()
-
-        def own_progress(label: str) -> Callable[[str], None]:
-            def report(line: str) -> None:
-                self.log(f"    [rank 0] {label}: {line}")
-                collect()
-            return report
-
-        try:
-            dispatch()
-            while (queue and not errors) or busy:
-                collect()
-                if queue and not errors:
-                    point, label = queue.popleft()
-                    n = threads(len(busy))
-                    _set_threads(n)
-                    self.log(f"[derivs] {label}: rank 0, {n} thread(s)")
-                    t0 = time.monotonic()
-                    result = self.model.evaluate(point, restart_for(point),
-                                                 progress=own_progress(label))
-                    on_done(point, label, result, time.monotonic() - t0, 0)
-                elif busy:
-                    time.sleep(0.01)
-        except Exception:
-            # let the ranks at work finish and keep their results; an
-            # interrupt (Ctrl-C reaches every rank) is not waited on
-            queue.clear()
-            while busy:
-                collect()
-                time.sleep(0.01)
-            raise
-        if errors:
-            raise PipelineError("\n".join(errors))
-
-    def close(self) -> None:
-        """Tell every worker rank to stop."""
-        if not self._closed and self.rank == 0:
-            for rank in range(1, self.size):
-                self.comm.send(None, dest=rank, tag=_TAG_TASK)
-        self._closed = True
 
 
 # ---------------------------------------------------------------------------
@@ -387,7 +188,7 @@ class PipelineResult:
         The results file.
     equilibrium : Equilibrium
     series : dict of str to Series
-        By variable, in :data:`derivs.aero.VARIABLES` order.
+        By variable, in :data:`derivs.problem.VARIABLES` order.
     derivatives : DerivativeSet
     analysis : LinearAnalysis
     n_evaluated, n_reused : int
@@ -466,6 +267,35 @@ class PipelineResult:
 
 # ---------------------------------------------------------------------------
 # orchestration
+
+
+def _quasi_steady_start(case: Case) -> EvalPoint:
+    """The case's point in hover with the quasi-steady equilibrium's αd, αu, φ̄."""
+    from derivs.aero_qs import quasi_steady_initial_guess
+
+    alpha_d, alpha_u, phi_bar = quasi_steady_initial_guess(case)
+    return replace(EvalPoint.from_case(case), alpha_d=alpha_d, alpha_u=alpha_u, phi_bar=phi_bar)
+
+
+#: ``[trim] start`` (:data:`derivs.trim.TRIM_START_NAMES`): the point each
+#: rule asks the trim to start from.  Both keep the case's stroke amplitude Φ
+#: (with its ``[controls]``) and body motion (zero: the pipeline refuses any
+#: other).
+TRIM_STARTS: dict[str, Callable[[Case], EvalPoint]] = {
+    "case": EvalPoint.from_case,
+    "quasi-steady": _quasi_steady_start,
+}
+
+
+def requested_start(dcase: DerivsCase) -> EvalPoint:
+    """The point the case's ``[trim] start`` rule asks the trim to start from.
+
+    Raises
+    ------
+    derivs.trim.TrimError
+        ``start = "quasi-steady"`` and the quasi-steady trim did not converge.
+    """
+    return TRIM_STARTS[dcase.trim.start](dcase.case)
 
 
 def trim_start(store: RunStore, requested: EvalPoint, request: dict[str, Any], rule: str,
@@ -594,7 +424,7 @@ def _run(dcase: DerivsCase, model: AeroModel, out: Path,
     ref = case.ref
     n_series = dcase.series.n_points
     trim_guess = 4 + (1 if dcase.trim.method == "broyden" else 4)
-    requested = dcase.trim_start()
+    requested = requested_start(dcase)
     request = trim_request(requested, dcase.trim)
     with RunStore(out, model.name, model.settings(), {"case": case.resolved_text()},
                   model.description) as store:
@@ -646,7 +476,7 @@ def _run(dcase: DerivsCase, model: AeroModel, out: Path,
 def series_order(points: dict[str, list[EvalPoint]],
                  origin: EvalPoint) -> list[tuple[str, EvalPoint]]:
     """The series points in the order they are handed out: the smallest
-    offset of every series first (in :data:`~derivs.aero.VARIABLES` order),
+    offset of every series first (in :data:`~derivs.problem.VARIABLES` order),
     then the next smallest of every series, and so on.
 
     Each CFD run starts from the flow of the nearest finished periodic run

@@ -23,10 +23,9 @@ from flapcfd.config import ConfigError
 from flapcfd.io.provenance import h5_text
 
 from derivs import linear_report
-from derivs.aero import VARIABLES
-from derivs.derivset import CONTROL_NAMES, STABILITY_NAMES, DerivativeSet, load_derivative_set
+from derivs.problem import CONTROL_NAMES, STABILITY_NAMES, VARIABLES, VARIABLE_INFO
+from derivs.derivset import DerivativeSet, load_derivative_set
 from derivs.linear import LinearAnalysis, analyze
-from derivs.series import VARIABLE_INFO
 from derivs.store import FORMAT, read_stored_run
 
 __all__ = ["write_report", "default_report_dir", "published_set_for"]

@@ -1,6 +1,6 @@
 """Series about equilibrium and the derivatives they give (SPEC §9).
 
-One quantity of :data:`derivs.aero.VARIABLES` is varied at a time; each
+One quantity of :data:`derivs.problem.VARIABLES` is varied at a time; each
 series gives X⁺, Z⁺, M⁺ against the offset, a least-squares polynomial
 through the points (equilibrium included) is differentiated at equilibrium,
 and the 21 slopes fill a :class:`~derivs.derivset.DerivativeSet`.
@@ -18,21 +18,20 @@ import numpy as np
 from flapcfd.case import Reference
 from flapcfd.results import RunResult
 
-from derivs.aero import FORCES, VARIABLES, EvalPoint, derivative_name
+from derivs.problem import (
+    CONTROL_NAMES,
+    FORCES,
+    STABILITY_NAMES,
+    VARIABLE_INFO,
+    VARIABLES,
+    EvalPoint,
+    derivative_name,
+)
 from derivs.case import SeriesSettings
-from derivs.derivset import (CONTROL_LABELS, CONTROL_NAMES, STABILITY_NAMES, STATE_LABELS,
-                       DerivativeSet)
+from derivs.derivset import DerivativeSet
 from derivs.fit import PolyFit, fit_polynomial
 
-__all__ = ["Series", "series_points", "build_series", "derivative_set", "VARIABLE_INFO"]
-
-#: Label and unit of each varied quantity (code units: U, q t_w, radians).
-VARIABLE_INFO: dict[str, tuple[str, str]] = {
-    "u": (STATE_LABELS["u"], "U"),
-    "w": (STATE_LABELS["w"], "U"),
-    "q": (STATE_LABELS["q"], "1/t_w"),
-    **{c: (label, "rad") for c, label in CONTROL_LABELS.items()},
-}
+__all__ = ["Series", "series_points", "build_series", "derivative_set"]
 
 
 def series_points(equilibrium: EvalPoint, settings: SeriesSettings) -> dict[str, list[EvalPoint]]:

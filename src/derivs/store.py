@@ -2,7 +2,7 @@
 
 Each finished evaluation is saved at once as ``runs/<key>`` (inputs as
 attributes, C_V, C_H, C_M histories and cycle means as datasets), keyed by
-:meth:`derivs.aero.EvalPoint.key`, so that a pipeline killed at any moment
+:meth:`derivs.problem.EvalPoint.key`, so that a pipeline killed at any moment
 resumes without redoing finished runs.
 
 Crash safety: the file on disk is only ever replaced whole.  A
@@ -44,7 +44,7 @@ from flapcfd.io.h5 import atomic_h5
 from flapcfd.io.provenance import h5_text, stamp
 from flapcfd.results import RunResult
 
-from derivs.aero import EvalPoint
+from derivs.problem import EvalPoint
 
 __all__ = ["RunStore", "RunRecord", "StoreLockedError", "StoreMismatchError", "FORMAT"]
 

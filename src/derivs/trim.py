@@ -25,10 +25,44 @@ import numpy as np
 
 from flapcfd.results import RunResult
 
-from derivs.aero import EvalPoint
-from derivs.case import TrimSettings
+from derivs.problem import EvalPoint
 
-__all__ = ["TrimEvaluation", "Equilibrium", "TrimError", "trim", "trim_request", "residual"]
+__all__ = ["TrimSettings", "TRIM_START_NAMES", "TrimEvaluation", "Equilibrium", "TrimError", "trim",
+           "trim_request", "residual"]
+
+#: The ``[trim] start`` rules (:func:`derivs.pipeline.requested_start`).
+TRIM_START_NAMES = ("case", "quasi-steady")
+
+
+@dataclass(frozen=True)
+class TrimSettings:
+    """The ``[trim]`` table with angles in radians.
+
+    ``steps`` are the finite-difference steps in (Δα1, Δα2, Δφ̄); ``start``
+    names the starting guess, one of :data:`TRIM_START_NAMES`
+    (:func:`derivs.pipeline.requested_start` turns it into a point).
+    """
+
+    tolerance: float = 0.01
+    max_iterations: int = 10
+    method: str = "broyden"
+    steps: tuple[float, float, float] = (math.radians(2.0),) * 3
+    max_step: float = math.radians(10.0)
+    start: str = "case"
+
+    @classmethod
+    def from_table(cls, t: dict[str, Any]) -> TrimSettings:
+        """From a validated ``[trim]`` table."""
+        return cls(
+            tolerance=t["tolerance"],
+            max_iterations=t["max_iterations"],
+            method=t["method"],
+            steps=tuple(math.radians(t[k]) for k in
+                        ("step_alpha1_deg", "step_alpha2_deg", "step_phi_bar_deg")),
+            max_step=math.radians(t["max_step_deg"]),
+            start=t["start"],
+        )
+
 
 #: Names of the three trim conditions, in residual order.
 CONDITIONS = ("X", "Z_plus_W", "M")

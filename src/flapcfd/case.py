@@ -17,9 +17,20 @@ from typing import Any
 
 from flapcfd.config import ConfigError, Field, Table, dump_toml, parse_toml, read_toml, validate
 
-__all__ = ["Case", "Reference", "load_case", "case_from_text", "CASE_SCHEMA", "DERIVS_TABLES"]
+__all__ = ["Case", "Reference", "load_case", "case_from_text", "CASE_SCHEMA", "DERIVS_TABLES",
+           "RUN_CONTROL_KEYS", "physics_signature", "signature_differences"]
 
 DERIVS_TABLES = ("trim", "series", "analysis")
+
+#: Case keys that steer a CFD run without changing the flow it computes.
+RUN_CONTROL_KEYS = frozenset({
+    ("cfd", "max_cycles"),
+    ("cfd", "min_cycles"),
+    ("cfd", "periodic_tolerance"),
+})
+#: Tables that never enter a CFD run's flow: the case's names, the derivs
+#: pipeline's tables, and the quasi-steady model's coefficients.
+_NON_FLOW_TABLES = ("case", "quasi_steady", *DERIVS_TABLES)
 
 F = Field
 CASE_SCHEMA: dict[str, Table] = {
@@ -288,6 +299,33 @@ class Case:
         checked = validate(merged, CASE_SCHEMA, self.source, passthrough=DERIVS_TABLES)
         _check_consistency(checked, self.source)
         return replace(self, tables=checked)
+
+
+def physics_signature(case: Case) -> dict[str, dict[str, Any]]:
+    """What identifies the flow of a CFD run of ``case``: every table and key
+    but the case's names (``[case]``), the ``derivs`` tables, the
+    quasi-steady model's ``[quasi_steady]`` and the run controls
+    (:data:`RUN_CONTROL_KEYS`).
+
+    A restart must agree with its run file on all of it, and the pipeline's
+    run store keys its CFD runs by it, so that the two never disagree about
+    which runs may be continued or reused.
+    """
+    return {t: {k: v for k, v in sorted(vals.items()) if (t, k) not in RUN_CONTROL_KEYS}
+            for t, vals in sorted(case.tables.items()) if t not in _NON_FLOW_TABLES}
+
+
+def signature_differences(here: dict[str, dict[str, Any]],
+                          there: dict[str, dict[str, Any]]) -> list[str]:
+    """The keys on which two :func:`physics_signature` values differ, as
+    ``"table.key = <there> there, <here> here"`` lines."""
+    out = []
+    for t in sorted(set(here) | set(there)):
+        a, b = here.get(t, {}), there.get(t, {})
+        for k in sorted(set(a) | set(b)):
+            if a.get(k) != b.get(k):
+                out.append(f"{t}.{k} = {b.get(k)!r} there, {a.get(k)!r} here")
+    return out
 
 
 def reference_quantities(t: dict[str, dict[str, Any]]) -> Reference:

@@ -21,17 +21,18 @@ API used by ``run.py``: :class:`FlowSolver` with :meth:`~FlowSolver.step`,
 
 from __future__ import annotations
 
+import contextlib
 import math
-from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any, Callable, Iterator, Protocol
+from typing import Any, Callable, Protocol
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
 from flapcfd import kernels as kn
 from flapcfd.mesh.metrics import Metrics, compute_metrics
+from flapcfd.threads import resolve as resolve_threads
+from flapcfd.threads import using as using_threads
 
 __all__ = [
     "SolverSettings", "StepInfo", "FlowSolver", "SolverDivergence", "SIDES", "OH_BOUNDARIES",
@@ -47,9 +48,6 @@ SIDES = {"imin": (0, 0), "imax": (0, 1), "jmin": (1, 0), "jmax": (1, 1), "kmin":
 OH_BOUNDARIES = {"imin": "wing", "imax": "farfield", "jmin": "periodic", "jmax": "periodic",
                  "kmin": "farfield", "kmax": "farfield"}
 _VARIABLES = ("p", "u", "v", "w")
-#: below this many cells the automatic thread choice runs one thread: tiny
-#: grids gain nothing from threads and lose much to barriers on a busy machine
-SMALL_GRID_CELLS = 16384
 #: LU-SGS sweep orderings (see flapcfd.kernels.lusgs), called with the
 #: kernels' common arguments
 SWEEPS: dict[str, Callable[..., None]] = {
@@ -108,8 +106,12 @@ class SolverSettings:
         LU-SGS ordering, a key of :data:`SWEEPS`: ``"hyperplane"`` (exact
         LU-SGS) or ``"kblocks"`` (two span blocks, fewer synchronisations).
     threads : int
-        Numba threads for the solver's kernels; 0 chooses: one thread below
-        :data:`SMALL_GRID_CELLS` cells, numba's thread count above.
+        The most numba threads the solver's kernels may use, passed down by
+        whoever started the work (0: the whole pool); grids below
+        :data:`flapcfd.threads.SMALL_GRID_CELLS` cells run on one
+        (:func:`flapcfd.threads.resolve`).  The results do not depend on it
+        (the ``kblocks`` sweeps and every reduction are ordered
+        independently of the thread count).
     """
 
     beta: float = 10.0
@@ -477,21 +479,15 @@ class FlowSolver:
                 f"{_VARIABLES[c]} is not finite in cell (i, j, k) = ({i}, {j}, {k})")
 
     # ------------------------------------------------------------------ numerics
-    @contextmanager
-    def _threads(self) -> Iterator[None]:
-        """Run with the settings' thread count, restoring numba's after."""
-        n = self.settings.threads
-        if n == 0 and self._res.size // 4 < SMALL_GRID_CELLS:
-            n = 1
-        if n == 0:
-            yield
-            return
-        previous = numba.get_num_threads()
-        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
-        try:
-            yield
-        finally:
-            numba.set_num_threads(previous)
+    @property
+    def threads(self) -> int:
+        """Numba threads the kernels run on (:func:`flapcfd.threads.resolve`
+        of ``settings.threads``)."""
+        return resolve_threads(self.settings.threads, self._res.size // 4)
+
+    def _threads(self) -> contextlib.AbstractContextManager[None]:
+        """Run on :attr:`threads` numba threads, restoring the count after."""
+        return using_threads(self.threads)
 
     def _set_frame(self, t: float) -> None:
         """Frame motion, grid fluxes, Dirichlet ghosts and sources at time t."""

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from flapcfd.case import DERIVS_TABLES, Case, case_from_text
+from flapcfd.case import Case, case_from_text, physics_signature, signature_differences
 from flapcfd.config import ConfigError
 from flapcfd.io.fields import FieldWriter
 from flapcfd.io.runfile import HISTORY_KEYS, RunRecord, read_record, record_result, write_run
@@ -50,14 +50,6 @@ __all__ = [
 ]
 
 ProgressFn = Callable[[str], Any]
-
-#: Case keys that steer a run without changing the flow it computes: a
-#: restart may change them (and the [case] table, which only names the case).
-RUN_CONTROL_KEYS = {
-    ("cfd", "max_cycles"),
-    ("cfd", "min_cycles"),
-    ("cfd", "periodic_tolerance"),
-}
 
 #: Case keys that fix the grid: an initial flow must agree on them.
 GRID_KEYS = (
@@ -147,10 +139,11 @@ class Setup:
     divergence_error: type[BaseException]
 
 
-SetupFactory = Callable[[Case, str], Setup]
+#: ``(case, level, motion, threads) -> Setup``, like :func:`make_setup`.
+SetupFactory = Callable[[Case, str, Any, int], Setup]
 
 
-def make_setup(case: Case, level: str, motion: Any = None) -> Setup:
+def make_setup(case: Case, level: str, motion: Any = None, threads: int = 0) -> Setup:
     """Grid, motion and flow solver of a case at a grid level.
 
     Parameters
@@ -160,9 +153,13 @@ def make_setup(case: Case, level: str, motion: Any = None) -> Setup:
     level : str
         Grid level (``grids/levels.toml``).
     motion : object, optional
-        A motion other than the case's flapping kinematics (the validation
-        motions of :mod:`flapcfd.wing.kinematics`); the cycle length stays the
-        case's tau_c.
+        The wing's motion, if not the case's flapping kinematics
+        (``FlappingKinematics.from_case``): the kinematics of a pipeline's
+        evaluation point, or a validation motion of
+        :mod:`flapcfd.wing.kinematics`; the cycle length stays the case's
+        tau_c.
+    threads : int
+        Numba threads of the solver (:mod:`flapcfd.threads`; 0: all).
 
     Returns
     -------
@@ -180,7 +177,8 @@ def make_setup(case: Case, level: str, motion: Any = None) -> Setup:
     spc = case["cfd"]["steps_per_cycle"] or grid.level.steps_per_cycle
     dt = ref.tau_c / spc
     motion = FlappingKinematics.from_case(case) if motion is None else motion
-    solver = FlowSolver(grid, grid.k_wall, motion, ref.Re, dt, SolverSettings.from_case(case))
+    solver = FlowSolver(grid, grid.k_wall, motion, ref.Re, dt,
+                        SolverSettings.from_case(case, threads=threads))
     area = st_c2(ref)
 
     def coeffs(t: float, F_w: np.ndarray, M_w: np.ndarray) -> tuple[float, float, float]:
@@ -198,14 +196,6 @@ def _differences(here: dict, there: dict, keys: Sequence[tuple[str, str]]) -> li
         if a != b:
             out.append(f"{t}.{k} = {b!r} there, {a!r} here")
     return out
-
-
-def _physics_keys(tables: dict) -> list[tuple[str, str]]:
-    """The keys a restart must match: all but the derivs tables, [case] (names
-    and text) and the run controls."""
-    keys = {(t, k) for t, vals in tables.items() if t not in DERIVS_TABLES and t != "case"
-            for k in vals}
-    return sorted(keys - RUN_CONTROL_KEYS)
 
 
 class _Sigint:
@@ -270,7 +260,11 @@ class CfdRun:
     fields_body : bool
         Also write the flow field in body axes.
     setup_factory : callable, optional
-        ``(case, level) -> Setup``; default :func:`make_setup`.
+        ``(case, level, motion, threads) -> Setup``; default :func:`make_setup`.
+    motion : object, optional
+        The wing's motion, if not the case's kinematics (see :func:`make_setup`).
+    threads : int
+        Numba threads of the solver (0: all of numba's pool).
     """
 
     def __init__(
@@ -286,11 +280,13 @@ class CfdRun:
         fields_out: str | Path | None = None,
         fields_body: bool = False,
         setup_factory: SetupFactory | None = None,
+        motion: Any = None,
+        threads: int = 0,
     ) -> None:
         if progress_every < 1 or checkpoint_every < 0:
             raise ValueError("progress_every must be >= 1 and checkpoint_every >= 0")
         self.level = level or case["cfd"]["level"]
-        self.setup = (setup_factory or make_setup)(case, self.level)
+        self.setup = (setup_factory or make_setup)(case, self.level, motion, threads)
         self.spc = self.setup.steps_per_cycle
         # the stored case shows the level and steps per cycle actually used
         self.case = case.with_values(cfd={"level": self.level, "steps_per_cycle": self.spc})
@@ -328,8 +324,8 @@ class CfdRun:
         solver state.  Refused (:class:`RestartMismatch`, naming the keys)
         if the file was written for another case, level or time step."""
         rec = read_record(path)
-        there = case_from_text(rec.case_text, f"{path} (stored case)").tables
-        diff = _differences(self.case.tables, there, _physics_keys(self.case.tables))
+        there = case_from_text(rec.case_text, f"{path} (stored case)")
+        diff = signature_differences(physics_signature(self.case), physics_signature(there))
         if rec.motion != repr(self.setup.motion):
             diff.append(f"motion {rec.motion} there, {self.setup.motion!r} here")
         if diff:
@@ -572,6 +568,10 @@ class CfdRun:
         def note(line: str) -> None:
             print(line, file=sys.stderr, flush=True)
 
+        threads = getattr(self.setup.solver, "threads", None)
+        ni, nj, nk = self.setup.nodes.shape[:3]
+        self._say(f"level {self.level}: {ni}x{nj}x{nk} nodes, {self.spc} steps per cycle"
+                  + (f", {threads} numba thread(s)" if threads is not None else ""))
         with _deferred_sigint(note) as sigint:
             try:
                 while not self._done(cycles):
@@ -608,6 +608,8 @@ def run_case(
     fields_out: str | Path | None = None,
     fields_body: bool = False,
     setup_factory: SetupFactory | None = None,
+    motion: Any = None,
+    threads: int = 0,
 ) -> RunResult:
     """Run a case through its kinematics until periodic (or for ``cycles``).
 
@@ -637,7 +639,11 @@ def run_case(
     fields_at, fields_out, fields_body
         Flow-field output, see :class:`CfdRun`.
     setup_factory : callable, optional
-        ``(case, level) -> Setup``; default :func:`make_setup`.
+        ``(case, level, motion, threads) -> Setup``; default :func:`make_setup`.
+    motion : object, optional
+        The wing's motion, if not the case's kinematics (see :func:`make_setup`).
+    threads : int
+        Numba threads of the solver (0: all of numba's pool).
 
     Returns
     -------
@@ -652,7 +658,8 @@ def run_case(
         out = restart
     r = CfdRun(case, level, out=out, progress=progress, progress_every=progress_every,
                checkpoint_every=checkpoint_every, fields_at=fields_at, fields_out=fields_out,
-               fields_body=fields_body, setup_factory=setup_factory)
+               fields_body=fields_body, setup_factory=setup_factory, motion=motion,
+               threads=threads)
     if restart is not None:
         r.restart(restart)
     elif initial_flow is not None:
