@@ -134,8 +134,8 @@ DERIVS_SCHEMA: dict[str, Table] = {
         optional=True,
     ),
     "analysis": Table(
-        "Linear analysis (SPEC §10), mapped onto derivs.linear.AnalysisSettings; poles per "
-        "wing beat, given as [re, im] rows.",
+        "Linear analysis (SPEC §10), mapped onto derivs.linear.settings.AnalysisSettings; "
+        "poles per wing beat, given as [re, im] rows.",
         {
             "vertical_pole": F(
                 "float", "pole of the decoupled vertical equation (w+ fed to Phi or alpha1)",
