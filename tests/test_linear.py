@@ -13,7 +13,6 @@ import scipy.linalg
 
 from derivs.derivset import load_derivative_set
 from derivs.linear import (
-    CONTROLS,
     DECOUPLED_PAIRS,
     AnalysisSettings,
     DesignError,
@@ -28,6 +27,7 @@ from derivs.linear import (
     response,
     system_matrices,
 )
+from derivs.problem import CONTROLS
 
 # SPEC §10, as printed.
 A_SPEC = np.array([

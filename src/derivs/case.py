@@ -26,7 +26,8 @@ from flapcfd.config import ConfigError, Field, Table, schema_doc, validate
 from derivs import derivset
 from derivs.problem import VARIABLES
 from derivs.trim import TRIM_START_NAMES, TrimSettings
-from derivs.linear import CONTROLS, AnalysisSettings
+from derivs.linear import AnalysisSettings
+from derivs.problem import CONTROLS
 
 __all__ = [
     "DERIVS_SCHEMA",

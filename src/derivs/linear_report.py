@@ -20,7 +20,8 @@ from matplotlib.figure import Figure
 from derivs.derivset import DerivativeSet
 
 from derivs.problem import CONTROL_LABELS, CONTROL_SUFFIX, STATE_LABELS
-from derivs.linear import CONTROLS, STATES, LinearAnalysis
+from derivs.linear import LinearAnalysis
+from derivs.problem import CONTROLS, STATES
 
 __all__ = [
     "STATE_LABELS",

@@ -24,12 +24,12 @@ pure: no files are touched except by the ``write_h5`` methods and
 
 Sign convention of gains: the controls are c = K x (not −K x), as in the
 paper's ΔΦ = k1 δw⁺ and Δφ̄ = k2 δu⁺ + k3 δq⁺ + k4 δθ; the closed loop is
-ẋ = (A + B K) x.  K always has one row per control of :data:`CONTROLS`
+ẋ = (A + B K) x.  K always has one row per control of :data:`derivs.problem.CONTROLS`
 (rows of unused controls are zero) and one column per state.
 
 Modules, each importing only those above it in this list:
 
-- :mod:`~derivs.linear.model`: :data:`STATES`, :data:`CONTROLS`,
+- :mod:`~derivs.linear.model`:
   :class:`LinearModel`, :func:`system_matrices`;
 - :mod:`~derivs.linear.settings`: :class:`AnalysisSettings`;
 - :mod:`~derivs.linear.modes`: :class:`Mode`, :func:`eigen_modes`;
@@ -64,14 +64,12 @@ from derivs.linear.design import (
 )
 from derivs.linear.files import stored_settings, write_results
 from derivs.linear.modal import ModalDecomposition, modal_authority, modal_decomposition
-from derivs.linear.model import CONTROLS, STATES, LinearModel, system_matrices
+from derivs.linear.model import LinearModel, system_matrices
 from derivs.linear.modes import Mode, eigen_modes
 from derivs.linear.response import Response, response
 from derivs.linear.settings import AnalysisSettings
 
 __all__ = [
-    "STATES",
-    "CONTROLS",
     "DECOUPLED_PAIRS",
     "AnalysisSettings",
     "LinearModel",

@@ -25,7 +25,8 @@ from derivs.linear.design import (
     placement_design,
 )
 from derivs.linear.modal import ModalDecomposition, modal_decomposition
-from derivs.linear.model import CONTROLS, STATES, LinearModel
+from derivs.linear.model import LinearModel
+from derivs.problem import CONTROLS, STATES
 from derivs.linear.modes import Mode, eigen_modes
 from derivs.linear.response import Response, response
 from derivs.linear.settings import AnalysisSettings

@@ -11,7 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from derivs.linear.modal import modal_authority
-from derivs.linear.model import CONTROLS, STATES, LinearModel
+from derivs.linear.model import LinearModel
+from derivs.problem import CONTROLS, STATES
 from derivs.linear.modes import Mode
 
 __all__ = ["Controllability", "controllability"]

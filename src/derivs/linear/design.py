@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from derivs.linear.model import CONTROLS, STATES, LinearModel
+from derivs.linear.model import LinearModel
+from derivs.problem import CONTROLS, STATES
 from derivs.linear.settings import AnalysisSettings
 
 __all__ = [

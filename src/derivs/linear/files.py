@@ -24,7 +24,8 @@ from derivs.derivset import DerivativeSet
 from derivs.linear.controllability import Controllability
 from derivs.linear.design import Design
 from derivs.linear.modal import ModalDecomposition
-from derivs.linear.model import CONTROLS, STATES, LinearModel
+from derivs.linear.model import LinearModel
+from derivs.problem import CONTROLS, STATES
 from derivs.linear.modes import Mode
 from derivs.linear.response import Response
 from derivs.linear.settings import AnalysisSettings

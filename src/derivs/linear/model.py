@@ -1,7 +1,7 @@
-"""The linear model ẋ = A x + B c of SPEC §10 and its state and control names.
+"""The linear model ẋ = A x + B c of SPEC §10 .
 
-State x = [δu⁺, δw⁺, δq⁺, δθ] (:data:`STATES`), controls
-c = [ΔΦ, Δα1, Δφ̄, Δα2] (:data:`CONTROLS`), time in wing beats.  A and B
+State x = [δu⁺, δw⁺, δq⁺, δθ] (:data:`derivs.problem.STATES`), controls
+c = [ΔΦ, Δα1, Δφ̄, Δα2] (:data:`derivs.problem.CONTROLS`), time in wing beats.  A and B
 (:class:`LinearModel`, :func:`system_matrices`) come from a
 :class:`~derivs.derivset.DerivativeSet`: the derivatives scaled by m⁺, Iy⁺,
 g⁺.
@@ -13,14 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from derivs.derivset import CONTROL_SUFFIX, DerivativeSet
+from derivs.derivset import DerivativeSet
+from derivs.problem import CONTROL_SUFFIX, CONTROLS
 
-__all__ = ["STATES", "CONTROLS", "LinearModel", "system_matrices"]
-
-#: State names (δu⁺, δw⁺, δq⁺, δθ) and their order in x.
-STATES = ("u", "w", "q", "theta")
-#: Control names (ΔΦ, Δα1, Δφ̄, Δα2) and their order in c.
-CONTROLS = ("Phi", "alpha1", "phi_bar", "alpha2")
+__all__ = ["LinearModel", "system_matrices"]
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from derivs.linear.model import STATES
+from derivs.problem import STATES
 
 __all__ = ["Mode", "eigen_modes"]
 

@@ -10,7 +10,8 @@ import numpy as np
 import scipy.linalg
 
 from derivs.linear.design import Design
-from derivs.linear.model import STATES, LinearModel
+from derivs.linear.model import LinearModel
+from derivs.problem import STATES
 from derivs.linear.settings import AnalysisSettings
 
 __all__ = ["Response", "response"]

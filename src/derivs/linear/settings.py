@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from derivs.linear.model import CONTROLS, STATES
+from derivs.problem import CONTROLS, STATES
 
 __all__ = ["AnalysisSettings"]
 

@@ -3,6 +3,6 @@ files (HDF5, PLOT3D), flow-field files (XDMF) and the provenance stamp they
 all carry.
 
 Floor: may import :mod:`flapcfd.config`, :mod:`flapcfd.case`,
-:mod:`flapcfd.results` and :mod:`flapcfd.mesh` (for the grid it writes);
-never the solver.
+:mod:`flapcfd.results`, :mod:`flapcfd.wing` and :mod:`flapcfd.mesh` (for the
+grid and planform it writes); never the solver.
 """
