@@ -274,6 +274,23 @@ def test_evaluation_threads_split_the_pool(pool, running, queued, ranks, expecte
 # ------------------------------------------------------------ where the trim starts
 
 
+def test_the_thread_count_is_passed_down_explicitly(hoverfly_case, tmp_path):
+    """One policy (flapcfd.threads): a serial pipeline hands every evaluation
+    the whole pool, the solver runs on resolve(cap, cells) of it."""
+    from flapcfd.threads import SMALL_GRID_CELLS, pool_size, resolve
+
+    dcase = _dcase(hoverfly_case)
+    model = Counting(AnalyticAero(dcase.case))
+    run_pipeline(dcase, model, tmp_path / "r.h5", log=_quiet)
+    assert model.threads == pool_size()
+    big = 10 * SMALL_GRID_CELLS
+    assert resolve(0, big) == pool_size() and resolve(1, big) == 1
+    assert resolve(pool_size() + 5, big) == pool_size()
+    assert resolve(0, SMALL_GRID_CELLS - 1) == 1  # tiny grids: one thread
+    with pytest.raises(ValueError, match="threads = -1"):
+        resolve(-1, big)
+
+
 def test_trim_starts_from_the_quasi_steady_equilibrium(hoverfly_case, tmp_path, capsys):
     """``derivs run --aero analytic`` with ``[trim] start = "quasi-steady"``: the
     trim starts at the quasi-steady equilibrium (about 13 deg below the

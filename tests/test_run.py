@@ -331,3 +331,38 @@ def test_real_solver_smoke_cycle_and_exact_restart(hoverfly_case, tmp_path):
         run_case(case, cycles=1, out=tmp_path / "b.h5", progress=stop_half_way)
     assert read_record(tmp_path / "b.h5").steps == spc // 2
     same_histories(full, run_case(case, cycles=1, restart=tmp_path / "b.h5", progress=None))
+
+
+def test_observers_and_stop_criteria_extend_the_run(case):
+    """An observer of one's own sees every step and cycle and the finish; a
+    stop criterion of one's own ends the run; the history has named columns."""
+    from flapcfd.solver.run import CfdRun, Observer, StopCriterion
+
+    class Counter(Observer):
+        def __init__(self):
+            self.steps, self.cycles, self.finished = 0, [], False
+
+        def step(self, run, info, row):
+            self.steps += 1
+            assert row["CV"] == run.history.column("CV")[-1]
+
+        def cycle(self, run, done):
+            self.cycles.append(done)
+
+        def finish(self, run):
+            self.finished = True
+
+    class AfterThree(StopCriterion):
+        def __call__(self, run):
+            return run.steps // run.spc >= 3
+
+    r = CfdRun(case, progress=None, setup_factory=fake_factory())
+    counter = Counter()
+    r.observers.append(counter)
+    res = r.run(stop=AfterThree())
+    assert counter.steps == 3 * N and counter.cycles == [False, False, True]
+    assert counter.finished and len(res.cycle_CV) == 3
+    assert r.history.column("n_sub").shape == (3 * N,)
+    assert r.history.column("F_w").shape == (3 * N, 3)
+    with pytest.raises(KeyError, match="columns"):
+        r.history.append(t=1.0)

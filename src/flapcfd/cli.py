@@ -85,7 +85,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             progress=None if args.quiet else partial(print, flush=True),
             checkpoint_every=args.checkpoint_every, initial_flow=args.initial_flow,
             progress_every=args.progress_every, fields_at=args.fields_at or (),
-            fields_out=args.fields_out, fields_body=args.fields_body,
+            fields_out=args.fields_out, fields_body=args.fields_body, threads=args.threads,
         )
     except RunDiverged as exc:
         print(f"flapcfd run: {exc}", file=sys.stderr)
@@ -135,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write the flow field in body axes (PREFIX_body.xmf)")
     r.add_argument("--progress-every", type=_whole(1), default=1, metavar="STEPS",
                    help="print a progress line every this many steps (default 1)")
+    r.add_argument("--threads", type=_whole(0), default=0, metavar="N",
+                   help="use at most N numba threads (default 0: all of NUMBA_NUM_THREADS; "
+                   "grids below 16384 cells run on one); the log says how many ran")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
     r.set_defaults(func=_cmd_run)
     return p

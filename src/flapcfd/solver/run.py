@@ -11,6 +11,13 @@ writes the files.  What a run drives is a :class:`Setup`, built from the
 case by :func:`make_setup`; a test or a validation study can pass its own
 ``setup_factory``.
 
+The loop of :class:`CfdRun` only steps the solver and appends to the run's
+:class:`History` (named columns, :data:`flapcfd.io.runfile.HISTORY_KEYS`);
+progress lines, checkpoints and flow-field output are :class:`Observer`
+objects it calls after each step and cycle, and a :class:`StopCriterion`
+says when it is complete, so a new output or a new stop rule is a new
+class, not a change of the loop.
+
 Counting: a run's steps are numbered n = 1, 2, ... from its start, restarts
 included; the history time is t_n = n / steps_per_cycle in cycles, and
 cycle c holds steps (c−1)·N+1 ... c·N.  ``cycles`` and ``max_cycles`` count
@@ -43,6 +50,14 @@ __all__ = [
     "Setup",
     "make_setup",
     "CfdRun",
+    "History",
+    "Observer",
+    "StepProgress",
+    "Checkpoints",
+    "FieldOutput",
+    "StopCriterion",
+    "FixedCycles",
+    "PeriodicOrMaxCycles",
     "run_case",
     "RunDiverged",
     "RunInterrupted",
@@ -227,11 +242,202 @@ def _deferred_sigint(note: Callable[[str], Any]) -> Iterator[_Sigint]:
         signal.signal(signal.SIGINT, previous)
 
 
+class History:
+    """The per-step history of a run, by column (:data:`flapcfd.io.runfile.HISTORY_KEYS`).
+
+    One :meth:`append` adds a whole row, so the columns always have the same
+    length; :meth:`column` and :meth:`last` read them by name.
+    """
+
+    def __init__(self) -> None:
+        self._cols: dict[str, list[Any]] = {k: [] for k in HISTORY_KEYS}
+
+    def __len__(self) -> int:
+        return len(self._cols["t"])
+
+    def append(self, **row: Any) -> None:
+        """Add one step; ``row`` holds every column of :data:`HISTORY_KEYS`."""
+        if row.keys() != self._cols.keys():
+            missing = sorted(set(self._cols) ^ set(row))
+            raise KeyError(f"a history row needs exactly the columns {list(self._cols)}; "
+                           f"differs in {missing}")
+        for k, v in row.items():
+            self._cols[k].append(v)
+
+    def column(self, name: str) -> np.ndarray:
+        """One column as an array ((steps, 3) for ``F_w``, ``M_w``)."""
+        col = self._cols[name]
+        if not col:
+            return np.zeros((0, 3) if name in ("F_w", "M_w") else (0,))
+        return np.array(col)
+
+    def last(self, name: str, n: int) -> np.ndarray:
+        """The last ``n`` entries of a column."""
+        return self.column(name)[-n:] if n else self.column(name)[:0]
+
+    def as_arrays(self) -> dict[str, np.ndarray]:
+        """Every column as an array, keys :data:`HISTORY_KEYS`."""
+        return {k: self.column(k) for k in self._cols}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> History:
+        """A history holding the rows of stored arrays (a run file's)."""
+        h = cls()
+        n = len(arrays["t"])
+        for k in h._cols:
+            h._cols[k] = [arrays[k][i] for i in range(n)]
+        return h
+
+
+class Observer:
+    """Something a run calls as it goes: progress lines, checkpoints, field
+    output (the way output writers and callbacks hang on a simulation).
+
+    Every hook does nothing here; subclasses override the ones they need.
+    ``run`` is the :class:`CfdRun`; ``info`` the solver's step information
+    and ``row`` the step's history entries by name.
+    """
+
+    def step(self, run: CfdRun, info: Any, row: dict[str, Any]) -> None:
+        """After each completed step."""
+
+    def cycle(self, run: CfdRun, done: bool) -> None:
+        """After each completed cycle (``done``: the run stops after it)."""
+
+    def finish(self, run: CfdRun) -> None:
+        """After the last step, once the run is complete."""
+
+
+class StepProgress(Observer):
+    """One progress line every ``every`` steps and a summary per cycle."""
+
+    def __init__(self, every: int = 1) -> None:
+        if every < 1:
+            raise ValueError("progress_every must be >= 1")
+        self.every = every
+
+    def step(self, run: CfdRun, info: Any, row: dict[str, Any]) -> None:
+        """The step's sub-iterations, residual, loads and wall time."""
+        n = run.steps
+        if n % self.every:
+            return
+        s = (n - 1) % run.spc + 1
+        mark = "" if info.converged else " (not converged)"
+        drop = info.res / info.res0 if info.res0 > 0 else 0.0
+        run.say(f"cycle {(n - 1) // run.spc + 1:3d} step {s:4d}/{run.spc} | sub "
+                f"{info.n_sub:3d} res {info.res:.2e} drop {drop:.1e} div "
+                f"{info.div:.1e}{mark} | CV {row['CV']:+.4f} CH {row['CH']:+.4f} "
+                f"CM {row['CM']:+.4f} | {row['wall_s']:.3g} s/step")
+
+    def cycle(self, run: CfdRun, done: bool) -> None:
+        """The cycle's means, their change, the time and sub-iterations it took."""
+        c = run.steps // run.spc
+        CV, CH, CM = (m[-1] for m in run.cycle_means())
+        change = run.change()
+        tol = run.case["cfd"]["periodic_tolerance"]
+        if c < 2:
+            flag = "periodicity is judged from cycle 2 on"
+        else:
+            flag = f"change {change:.2e} (tolerance {tol:g}) " + (
+                "periodic" if change < tol else "not periodic")
+        h = run.history
+        unconv = int((~h.last("converged", run.spc).astype(bool)).sum())
+        note = f", not converged in {unconv} of {run.spc} steps" if unconv else ""
+        run.say(f"cycle {c} done: mean CV {CV:+.5f} CH {CH:+.5f} CM {CM:+.5f} | {flag} | "
+                f"{h.last('wall_s', run.spc).sum():.1f} s, "
+                f"{h.last('n_sub', run.spc).mean():.1f} sub-iterations/step{note}")
+
+
+class Checkpoints(Observer):
+    """Checkpoints: at the end of every cycle but the last, every ``every``
+    steps in between (0: none), and the finished run."""
+
+    def __init__(self, every: int = 0) -> None:
+        if every < 0:
+            raise ValueError("checkpoint_every must be >= 0")
+        self.every = every
+
+    def step(self, run: CfdRun, info: Any, row: dict[str, Any]) -> None:
+        """Every ``every`` steps within a cycle."""
+        if self.every and run.steps % run.spc and run.steps % self.every == 0:
+            run.checkpoint()
+
+    def cycle(self, run: CfdRun, done: bool) -> None:
+        """At a cycle's end, unless the run stops there (then :meth:`finish`)."""
+        if not done:
+            run.checkpoint()
+
+    def finish(self, run: CfdRun) -> None:
+        """The finished run."""
+        run.checkpoint("finished")
+
+
+class FieldOutput(Observer):
+    """The flow field at given cycle phases of every cycle
+    (:class:`flapcfd.io.fields.FieldWriter`), so that the files end up
+    holding the last cycle; phase 0 is the end of a cycle, like phase 1."""
+
+    def __init__(self, writer: FieldWriter, phases: Sequence[float], spc: int) -> None:
+        self.writer = writer
+        self.steps: dict[int, float] = {}
+        for ph in phases:
+            if not 0.0 <= ph <= 1.0:
+                raise ValueError(f"field output phase {ph} is outside [0, 1] (cycles)")
+            s = round(ph * spc) % spc
+            self.steps[s] = (s or spc) / spc
+
+    def step(self, run: CfdRun, info: Any, row: dict[str, Any]) -> None:
+        """Write the field when the step ends at one of the phases."""
+        n = run.steps
+        s = n % run.spc
+        if s not in self.steps:
+            return
+        phase = self.steps[s]
+        fr = run.setup.motion.frame(info.t) if self.writer.body else None
+        self.writer.write(f"phase_{phase:.4f}", n / run.spc, run.setup.solver.fields(),
+                          R_bw=None if fr is None else fr.R_bw,
+                          origin_b=None if fr is None else fr.origin_b,
+                          cycle=(n - 1) // run.spc + 1, phase=phase, step=n)
+
+
+class StopCriterion:
+    """When a run is complete; called at the end of every cycle."""
+
+    def __call__(self, run: CfdRun) -> bool:
+        raise NotImplementedError
+
+
+class FixedCycles(StopCriterion):
+    """Exactly ``cycles`` completed cycles of the whole run (restarts included)."""
+
+    def __init__(self, cycles: int) -> None:
+        if cycles < 1:
+            raise ValueError(f"cycles = {cycles}: must be at least 1")
+        self.cycles = cycles
+
+    def __call__(self, run: CfdRun) -> bool:
+        return run.steps // run.spc >= self.cycles
+
+
+class PeriodicOrMaxCycles(StopCriterion):
+    """Periodic after ``cfd.min_cycles`` cycles (:attr:`CfdRun.periodic`), or
+    ``cfd.max_cycles`` cycles."""
+
+    def __call__(self, run: CfdRun) -> bool:
+        done = run.steps // run.spc
+        cfd = run.case["cfd"]
+        return done >= cfd["max_cycles"] or (done >= cfd["min_cycles"] and run.periodic)
+
+
 class CfdRun:
     """One CFD run of a case at a grid level.
 
     Build it, optionally :meth:`restart` it from a checkpoint or
-    :meth:`start_from` another run's flow, then :meth:`run` it.
+    :meth:`start_from` another run's flow, then :meth:`run` it.  The loop
+    only steps the solver and records the :class:`History`; what happens
+    around it is its :attr:`observers` (progress, checkpoints, field
+    output: :class:`Observer`, more may be appended before :meth:`run`) and
+    a :class:`StopCriterion`.
 
     Parameters
     ----------
@@ -252,8 +458,7 @@ class CfdRun:
         only).
     fields_at : sequence of float
         Cycle phases (0 to 1) at which to write the flow field in every
-        cycle, so that the files end up holding the last cycle; phase 0 is
-        the end of a cycle, like phase 1.
+        cycle (:class:`FieldOutput`).
     fields_out : path, optional
         Prefix of the flow-field files (default: ``out`` without its suffix
         plus ``_fields``).
@@ -264,7 +469,8 @@ class CfdRun:
     motion : object, optional
         The wing's motion, if not the case's kinematics (see :func:`make_setup`).
     threads : int
-        Numba threads of the solver (0: all of numba's pool).
+        The most numba threads the solver may use (0: all of numba's pool;
+        :mod:`flapcfd.threads`).
     """
 
     def __init__(
@@ -283,8 +489,6 @@ class CfdRun:
         motion: Any = None,
         threads: int = 0,
     ) -> None:
-        if progress_every < 1 or checkpoint_every < 0:
-            raise ValueError("progress_every must be >= 1 and checkpoint_every >= 0")
         self.level = level or case["cfd"]["level"]
         self.setup = (setup_factory or make_setup)(case, self.level, motion, threads)
         self.spc = self.setup.steps_per_cycle
@@ -293,31 +497,21 @@ class CfdRun:
         self.tau_c = case.ref.tau_c
         self.out = Path(out) if out is not None else None
         self._progress = progress
-        self.progress_every = progress_every
-        self.checkpoint_every = checkpoint_every
         self.initial_flow = ""
         self.saved_step: int | None = None
-        self._rows: list[tuple] = []
+        self.history = History()
         self._in_step = False
-        self._field_steps = self._phase_steps(fields_at)
-        self._fields: FieldWriter | None = None
-        if self._field_steps:
+        self.observers: list[Observer] = [StepProgress(progress_every),
+                                          Checkpoints(checkpoint_every)]
+        if fields_at:
             if fields_out is None:
                 if self.out is None:
                     raise ValueError("fields_at needs fields_out or out")
                 fields_out = self.out.with_name(self.out.stem + "_fields")
-            self._fields = FieldWriter(fields_out, self.setup.nodes, body=fields_body)
+            writer = FieldWriter(fields_out, self.setup.nodes, body=fields_body)
+            self.observers.append(FieldOutput(writer, fields_at, self.spc))
 
     # -- set-up --------------------------------------------------------------
-
-    def _phase_steps(self, phases: Sequence[float]) -> dict[int, float]:
-        steps = {}
-        for ph in phases:
-            if not 0.0 <= ph <= 1.0:
-                raise ValueError(f"field output phase {ph} is outside [0, 1] (cycles)")
-            s = round(ph * self.spc) % self.spc
-            steps[s] = (s or self.spc) / self.spc
-        return steps
 
     def restart(self, path: str | Path) -> None:
         """Resume from a run file's checkpoint: its histories and the exact
@@ -336,13 +530,12 @@ class CfdRun:
         if rec.state is None:
             raise RestartMismatch(f"{path}: the run file holds no checkpoint")
         self.setup.solver.load_state(rec.state)
-        h = rec.history
-        self._rows = [tuple(h[k][n] for k in HISTORY_KEYS) for n in range(rec.steps)]
+        self.history = History.from_arrays(rec.history)
         self.initial_flow = rec.initial_flow
         same = self.out is not None and Path(path).resolve() == self.out.resolve()
         self.saved_step = rec.steps if same else None
-        self._say(f"restarted from {path} at step {rec.steps} "
-                  f"({rec.steps / self.spc:.4g} cycles)")
+        self.say(f"restarted from {path} at step {rec.steps} "
+                 f"({rec.steps / self.spc:.4g} cycles)")
 
     def start_from(self, path: str | Path) -> None:
         """Start from the flow of another run (other kinematics, controls or
@@ -362,28 +555,19 @@ class CfdRun:
                                   f"a cycle (this one is at step {rec.steps})")
         self.setup.solver.load_state(rec.state)
         self.initial_flow = str(path)
-        self._say(f"starting from the flow of {path} (cycle {rec.steps // rec.steps_per_cycle})")
+        self.say(f"starting from the flow of {path} (cycle {rec.steps // rec.steps_per_cycle})")
 
     # -- state ---------------------------------------------------------------
 
     @property
     def steps(self) -> int:
         """Completed steps of the run."""
-        return len(self._rows)
-
-    def history(self) -> dict[str, np.ndarray]:
-        """Per-step histories, keys :data:`flapcfd.io.runfile.HISTORY_KEYS`."""
-        cols = list(zip(*self._rows)) if self._rows else [()] * len(HISTORY_KEYS)
-        out = {}
-        for key, col in zip(HISTORY_KEYS, cols):
-            shape = (0, 3) if key in ("F_w", "M_w") else (0,)
-            out[key] = np.array(col) if col else np.zeros(shape)
-        return out
+        return len(self.history)
 
     def cycle_means(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Means of C_V, C_H, C_M over each completed cycle."""
-        cols = [np.array([r[i] for r in self._rows]) for i in (1, 2, 3)]
-        return tuple(cycle_means(c, self.spc) for c in cols)  # type: ignore[return-value]
+        return tuple(cycle_means(self.history.column(k), self.spc)  # type: ignore[return-value]
+                     for k in ("CV", "CH", "CM"))
 
     def change(self) -> float:
         """Change of the cycle means over the last cycle (:func:`periodic_change`)."""
@@ -404,7 +588,7 @@ class CfdRun:
             Re=self.setup.Re,
             dt=self.setup.dt,
             periodic_tolerance=self.case["cfd"]["periodic_tolerance"],
-            history=self.history(),
+            history=self.history.as_arrays(),
             periodic=self.periodic,
             status=status,
             state=self.setup.solver.state() if with_state else None,
@@ -428,7 +612,8 @@ class CfdRun:
 
     # -- stepping ------------------------------------------------------------
 
-    def _say(self, line: str) -> None:
+    def say(self, line: str) -> None:
+        """One line of progress (nothing when the run is silent)."""
         if self._progress is not None:
             self._progress(line)
 
@@ -457,8 +642,9 @@ class CfdRun:
         return cell, f"{what} in cell (i, j, k) = {cell} at x = ({x[0]:.3g}, {x[1]:.3g}, " \
                      f"{x[2]:.3g}) c"
 
-    def _advance(self) -> None:
-        """One time step: solve, check, compute coefficients, record."""
+    def _advance(self) -> tuple[Any, dict[str, Any]]:
+        """One time step: solve, check, compute coefficients, record; returns
+        the solver's step information and the history row."""
         solver = self.setup.solver
         n = self.steps + 1
         start = time.perf_counter()
@@ -480,53 +666,14 @@ class CfdRun:
             cell, where = self._worst_cell()
             raise self._diverged(n, f"non-finite loads (C_V, C_H, C_M = {CV}, {CH}, {CM}); "
                                  f"{where}", cell)
-        wall = time.perf_counter() - start
+        row = dict(t=n / self.spc, CV=CV, CH=CH, CM=CM, n_sub=int(info.n_sub),
+                   residual0=float(info.res0), residual=float(info.res), div=float(info.div),
+                   converged=bool(info.converged), wall_s=time.perf_counter() - start,
+                   F_w=F_w, M_w=M_w)
         # one append: the history and the solver state change together
-        self._rows.append((n / self.spc, CV, CH, CM, int(info.n_sub), float(info.res0),
-                           float(info.res), float(info.div), bool(info.converged), wall,
-                           F_w, M_w))
+        self.history.append(**row)
         self._in_step = False
-        s = (n - 1) % self.spc + 1
-        if n % self.progress_every == 0:
-            mark = "" if info.converged else " (not converged)"
-            drop = info.res / info.res0 if info.res0 > 0 else 0.0
-            self._say(f"cycle {(n - 1) // self.spc + 1:3d} step {s:4d}/{self.spc} | sub "
-                      f"{info.n_sub:3d} res {info.res:.2e} drop {drop:.1e} div "
-                      f"{info.div:.1e}{mark} | CV {CV:+.4f} CH {CH:+.4f} CM {CM:+.4f} | "
-                      f"{wall:.3g} s/step")
-        if self._fields is not None and s % self.spc in self._field_steps:
-            self._write_fields(n, self._field_steps[s % self.spc], info.t)
-
-    def _write_fields(self, n: int, phase: float, t: float) -> None:
-        assert self._fields is not None
-        fr = self.setup.motion.frame(t) if self._fields.body else None
-        cycle = (n - 1) // self.spc + 1
-        self._fields.write(f"phase_{phase:.4f}", n / self.spc, self.setup.solver.fields(),
-                           R_bw=None if fr is None else fr.R_bw,
-                           origin_b=None if fr is None else fr.origin_b,
-                           cycle=cycle, phase=phase, step=n)
-
-    def _cycle_summary(self) -> None:
-        c = self.steps // self.spc
-        rows = self._rows[-self.spc:]
-        CV, CH, CM = (m[-1] for m in self.cycle_means())
-        change = self.change()
-        tol = self.case["cfd"]["periodic_tolerance"]
-        flag = "periodic" if change < tol else "not periodic"
-        unconv = sum(not r[8] for r in rows)
-        note = f", not converged in {unconv} of {self.spc} steps" if unconv else ""
-        self._say(f"cycle {c} done: mean CV {CV:+.5f} CH {CH:+.5f} CM {CM:+.5f} | change "
-                  f"{change:.2e} (tolerance {tol:g}) {flag} | {sum(r[9] for r in rows):.1f} s, "
-                  f"{np.mean([r[4] for r in rows]):.1f} sub-iterations/step{note}")
-
-    def _done(self, cycles: int | None) -> bool:
-        if self.steps == 0 or self.steps % self.spc:
-            return False
-        done = self.steps // self.spc
-        if cycles is not None:
-            return done >= cycles
-        cfd = self.case["cfd"]
-        return done >= cfd["max_cycles"] or (done >= cfd["min_cycles"] and self.periodic)
+        return info, row
 
     def _resume_hint(self) -> str:
         level = f" --level {self.level}"
@@ -548,10 +695,10 @@ class CfdRun:
                               f"incomplete: the last checkpoint (step {self.saved_step}) is "
                               f"kept in {self.out}; " + self._resume_hint(), self.saved_step)
 
-    def run(self, cycles: int | None = None) -> RunResult:
-        """Step until ``cycles`` cycles are complete (counted from the start
-        of the run), or else until periodic after ``cfd.min_cycles`` or at
-        ``cfd.max_cycles``.
+    def run(self, cycles: int | None = None, stop: StopCriterion | None = None) -> RunResult:
+        """Step until the stop criterion holds at the end of a cycle:
+        ``stop``, or :class:`FixedCycles` of ``cycles`` (counted from the
+        start of the run), or else :class:`PeriodicOrMaxCycles`.
 
         Raises
         ------
@@ -562,34 +709,38 @@ class CfdRun:
             On SIGINT (Ctrl-C) or KeyboardInterrupt, after saving the last
             completed step when that is possible.
         """
-        if cycles is not None and cycles < 1:
-            raise ValueError(f"cycles = {cycles}: must be at least 1")
+        if stop is None:
+            stop = FixedCycles(cycles) if cycles is not None else PeriodicOrMaxCycles()
 
         def note(line: str) -> None:
             print(line, file=sys.stderr, flush=True)
 
+        def complete() -> bool:
+            return self.steps > 0 and self.steps % self.spc == 0 and stop(self)
+
         threads = getattr(self.setup.solver, "threads", None)
         ni, nj, nk = self.setup.nodes.shape[:3]
-        self._say(f"level {self.level}: {ni}x{nj}x{nk} nodes, {self.spc} steps per cycle"
-                  + (f", {threads} numba thread(s)" if threads is not None else ""))
+        self.say(f"level {self.level}: {ni}x{nj}x{nk} nodes, {self.spc} steps per cycle"
+                 + (f", {threads} numba thread(s)" if threads is not None else ""))
         with _deferred_sigint(note) as sigint:
             try:
-                while not self._done(cycles):
+                while not complete():
                     if sigint.pending:
                         raise KeyboardInterrupt
-                    self._advance()
+                    info, row = self._advance()
+                    for obs in self.observers:
+                        obs.step(self, info, row)
                     if self.steps % self.spc == 0:
-                        self._cycle_summary()
-                        if not self._done(cycles):
-                            self.checkpoint()
-                    elif self.checkpoint_every and self.steps % self.checkpoint_every == 0:
-                        self.checkpoint()
+                        done = stop(self)
+                        for obs in self.observers:
+                            obs.cycle(self, done)
             except KeyboardInterrupt:
                 raise self._interrupted(self._in_step) from None
-        self.checkpoint("finished")
+        for obs in self.observers:
+            obs.finish(self)
         state = "periodic" if self.periodic else "not periodic"
-        self._say(f"finished after {self.steps // self.spc} cycles ({state})"
-                  + (f"; results in {self.out}" if self.out is not None else ""))
+        self.say(f"finished after {self.steps // self.spc} cycles ({state})"
+                 + (f"; results in {self.out}" if self.out is not None else ""))
         return self.result()
 
 
