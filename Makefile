@@ -9,7 +9,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.numba_cache
 
-.PHONY: install run test test-slow bench clean
+.PHONY: install run test test-slow test-install bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -45,8 +45,13 @@ test: install
 test-slow: install
 	$(BIN)/python -m pytest -q -m slow
 
+# A normal (non-editable) install into a fresh venv, used from outside the
+# checkout (flapcfd grid, flapcfd run, derivs run); part of CI.
+test-install:
+	bash .ci/install-check
+
 bench: install
-	$(BIN)/python benchmarks/run_all.py
+	$(BIN)/python benchmarks/run_all.py --quick
 
 clean:
 	rm -rf results .pytest_cache .numba_cache

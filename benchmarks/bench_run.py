@@ -29,14 +29,16 @@ import numpy as np
 
 from flapcfd.case import load_case
 from flapcfd.solver.run import make_setup
-from tools.validation import update_section
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # tools/ (the page writers' Markdown helper)
+from tools.markdown import update_section  # noqa: E402
 
 
-def bench_level(case, level: str, steps: int) -> dict:
-    """Time ``steps`` steps on one level (after one warm-up step)."""
-    setup = make_setup(case, level)
+def bench_level(case, level: str, steps: int, threads: int) -> dict:
+    """Time ``steps`` steps on one level (after one warm-up step) with at
+    most ``threads`` numba threads."""
+    setup = make_setup(case, level, threads=threads)
     solver = setup.solver
     cells = int(np.prod([n - 1 for n in setup.nodes.shape[:3]]))
     solver.step()  # compile (or load the numba cache) and warm up
@@ -50,7 +52,7 @@ def bench_level(case, level: str, steps: int) -> dict:
         "nodes": "×".join(str(n) for n in setup.nodes.shape[:3]),
         "cells": cells,
         "spc": setup.steps_per_cycle,
-        "threads": numba.get_num_threads(),
+        "threads": solver.threads,
         "sub_per_step": n_sub / steps,
         "s_per_step": wall / steps,
         "cell_its_per_s": cells * n_sub / wall,
@@ -90,11 +92,10 @@ def main(argv: list[str] | None = None) -> int:
     case = load_case(args.case)
     rows = []
     for threads in (int(x) for x in args.threads.split(",")):
-        numba.set_num_threads(threads)
         for level in levels:
-            rows.append(bench_level(case, level, args.steps))
+            rows.append(bench_level(case, level, args.steps, threads))
             r = rows[-1]
-            print(f"{level:>7s} {r['cells']:>8d} cells, {threads} threads: "
+            print(f"{level:>7s} {r['cells']:>8d} cells, {r['threads']} threads: "
                   f"{r['sub_per_step']:.1f} sub-it./step, {r['s_per_step']:.3g} s/step, "
                   f"{r['cell_its_per_s']:.3g} cell pseudo-it./s, "
                   f"{r['s_per_cycle']:.0f} s/cycle", flush=True)

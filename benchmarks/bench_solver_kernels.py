@@ -97,6 +97,7 @@ def bench(size: tuple[int, int, int], threads: list[int], repeat: int) -> list[s
     s._set_frame(0.0)
     lines = []
     for nt in threads:
+        s.settings = SolverSettings(threads=nt)
         numba.set_num_threads(nt)
         t_res = _timed(s.residual, repeat)
         parts = [f"{ni}x{nj}x{nk} ({n / 1e6:.3f} M cells), {nt} thread(s): "

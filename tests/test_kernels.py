@@ -8,6 +8,8 @@ import pytest
 from flapcfd import kernels as kn
 from flapcfd.mesh.metrics import compute_metrics
 
+pytestmark = pytest.mark.verification
+
 
 def _jacobian(q, S, W, beta):
     p, u = q[0], q[1:]

@@ -21,6 +21,8 @@ import pytest
 
 from flapcfd.solver.run import run_case
 
+pytestmark = pytest.mark.verification
+
 
 def _last_cycle(result):
     n = result.meta["steps_per_cycle"]

@@ -16,6 +16,8 @@ from flapcfd import kernels as kn
 from flapcfd.wing.kinematics import FlappingKinematics
 from flapcfd.solver.flow import FlowSolver, SolverDivergence, SolverSettings
 
+pytestmark = pytest.mark.verification
+
 P = kn.PAD
 ALL_DIRICHLET = {s: "dirichlet" for s in ("imin", "imax", "jmin", "jmax", "kmin", "kmax")}
 
