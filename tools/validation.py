@@ -42,6 +42,7 @@ from flapcfd.case import Case, load_case
 from flapcfd.io.runfile import read_record, read_run
 from flapcfd.results import RunResult
 from flapcfd.solver.run import ProgressFn, run_case
+from flapcfd.wing.quasisteady import CoefficientCurves
 
 __all__ = [
     "HoverLevel",
@@ -245,10 +246,7 @@ def hover_markdown(runs: list[HoverLevel], W_plus: float, figures: list[Path], c
 def dickinson_fit(alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Revolving-wing lift and drag fit of Dickinson, Lehmann & Sane (1999),
     alpha in radians (the quasi-steady model's default curves)."""
-    a = np.degrees(alpha)
-    CL = 0.225 + 1.58 * np.sin(np.radians(2.13 * a - 7.20))
-    CD = 1.92 - 1.55 * np.cos(np.radians(2.04 * a - 9.82))
-    return CL, CD
+    return CoefficientCurves()(alpha)
 
 
 def lift_drag(motion, t: np.ndarray, F_w: np.ndarray, area: float,

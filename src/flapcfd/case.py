@@ -18,9 +18,17 @@ from typing import Any
 from flapcfd.config import ConfigError, Field, Table, dump_toml, parse_toml, read_toml, validate
 
 __all__ = ["Case", "Reference", "load_case", "case_from_text", "CASE_SCHEMA", "DERIVS_TABLES",
-           "RUN_CONTROL_KEYS", "physics_signature", "signature_differences"]
+           "RUN_CONTROL_KEYS", "physics_signature", "signature_differences",
+           "DICKINSON_1999_LIFT", "DICKINSON_1999_DRAG"]
 
 DERIVS_TABLES = ("trim", "series", "analysis")
+
+#: C_L = a0 + a1 sin(a2 α - a3), a3 in degrees: the robotic Drosophila wing of
+#: Dickinson, Lehmann & Sane (1999) at Re of order 10² (α in degrees there too);
+#: the quasi-steady model's default lift curve.
+DICKINSON_1999_LIFT = (0.225, 1.58, 2.13, 7.20)
+#: C_D = b0 - b1 cos(b2 α - b3), b3 in degrees (same source).
+DICKINSON_1999_DRAG = (1.92, 1.55, 2.04, 9.82)
 
 #: Case keys that steer a CFD run without changing the flow it computes.
 RUN_CONTROL_KEYS = frozenset({
@@ -190,14 +198,16 @@ CASE_SCHEMA: dict[str, Table] = {
                 "cos(cd_rate alpha - cd_phase); 'table': coefficient_table", default="fit",
                 choices=("fit", "table"),
             ),
-            "cl_offset": F("float", "lift fit: constant term", default=0.225),
-            "cl_amplitude": F("float", "lift fit: amplitude", default=1.58),
-            "cl_rate": F("float", "lift fit: factor of alpha", default=2.13),
-            "cl_phase_deg": F("float", "lift fit: phase", default=7.20, unit="deg"),
-            "cd_offset": F("float", "drag fit: constant term", default=1.92),
-            "cd_amplitude": F("float", "drag fit: amplitude", default=1.55),
-            "cd_rate": F("float", "drag fit: factor of alpha", default=2.04),
-            "cd_phase_deg": F("float", "drag fit: phase", default=9.82, unit="deg"),
+            "cl_offset": F("float", "lift fit: constant term", default=DICKINSON_1999_LIFT[0]),
+            "cl_amplitude": F("float", "lift fit: amplitude", default=DICKINSON_1999_LIFT[1]),
+            "cl_rate": F("float", "lift fit: factor of alpha", default=DICKINSON_1999_LIFT[2]),
+            "cl_phase_deg": F("float", "lift fit: phase", default=DICKINSON_1999_LIFT[3],
+                              unit="deg"),
+            "cd_offset": F("float", "drag fit: constant term", default=DICKINSON_1999_DRAG[0]),
+            "cd_amplitude": F("float", "drag fit: amplitude", default=DICKINSON_1999_DRAG[1]),
+            "cd_rate": F("float", "drag fit: factor of alpha", default=DICKINSON_1999_DRAG[2]),
+            "cd_phase_deg": F("float", "drag fit: phase", default=DICKINSON_1999_DRAG[3],
+                              unit="deg"),
             "coefficient_table": F(
                 "table", "rows [alpha_deg, CL, CD], alpha increasing from 0 to 90, linearly "
                 "interpolated, for curves = 'table'", default=[],

@@ -40,7 +40,8 @@ DECOUPLED_PAIRS = (
     ("Phi", "alpha2"),
     ("alpha1", "alpha2"),
 )
-_W = STATES.index("w")
+#: Row and column of δw⁺ in the state vector.
+_VERTICAL = STATES.index("w")
 _LONGITUDINAL = tuple(STATES.index(s) for s in ("u", "q", "theta"))
 
 
@@ -196,12 +197,12 @@ def decoupled_design(
     if B is None:
         raise DesignError("a design needs control derivatives (B)")
     jv, jl = CONTROLS.index(vertical), CONTROLS.index(longitudinal)
-    bv = B[_W, jv]
+    bv = B[_VERTICAL, jv]
     if bv == 0:
         raise DesignError(
             f"{vertical} does not act on the vertical equation (B[w, {vertical}] = 0)"
         )
-    k1 = (settings.vertical_pole - A[_W, _W]) / bv
+    k1 = (settings.vertical_pole - A[_VERTICAL, _VERTICAL]) / bv
     idx = list(_LONGITUDINAL)
     A3 = A[np.ix_(idx, idx)]
     b3 = B[idx, jl]
@@ -212,7 +213,7 @@ def decoupled_design(
             f"the u-q-theta subsystem is not controllable from {longitudinal}"
         ) from None
     K = np.zeros((len(CONTROLS), len(STATES)))
-    K[jv, _W] = k1
+    K[jv, _VERTICAL] = k1
     K[jl, idx] = k
     gains = {"k1": float(k1), "k2": float(k[0]), "k3": float(k[1]), "k4": float(k[2])}
     meaning = {
@@ -222,7 +223,7 @@ def decoupled_design(
         "k4": f"{longitudinal} per theta",
     }
     subsystem = np.concatenate(
-        [_sorted_eig(A3 + np.outer(b3, k)), [complex(A[_W, _W] + bv * k1)]]
+        [_sorted_eig(A3 + np.outer(b3, k)), [complex(A[_VERTICAL, _VERTICAL] + bv * k1)]]
     )
     return Design(
         name=f"{vertical}+{longitudinal}", kind="decoupled", controls=(vertical, longitudinal),

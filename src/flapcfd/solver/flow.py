@@ -24,7 +24,7 @@ from __future__ import annotations
 import contextlib
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Protocol
+from typing import Any, Callable
 
 import numpy as np
 import numpy.typing as npt
@@ -33,6 +33,7 @@ from flapcfd import kernels as kn
 from flapcfd.mesh.metrics import Metrics, compute_metrics
 from flapcfd.threads import resolve as resolve_threads
 from flapcfd.threads import using as using_threads
+from flapcfd.wing.kinematics import Motion
 
 __all__ = [
     "SolverSettings", "StepInfo", "FlowSolver", "SolverDivergence", "SIDES", "OH_BOUNDARIES",
@@ -58,10 +59,6 @@ SWEEPS: dict[str, Callable[..., None]] = {
 
 class SolverDivergence(RuntimeError):
     """The flow field became non-finite."""
-
-
-class Motion(Protocol):
-    def frame(self, t: float) -> Any: ...
 
 
 @dataclass(frozen=True)

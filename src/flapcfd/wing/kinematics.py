@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -44,6 +44,8 @@ if TYPE_CHECKING:
     from flapcfd.case import Case
 
 __all__ = [
+    "MIRROR",
+    "Motion",
     "FrameState",
     "FlappingKinematics",
     "RevolvingWing",
@@ -55,10 +57,12 @@ __all__ = [
 Array = npt.NDArray[np.float64]
 ArrayLike = npt.ArrayLike
 
-# Mirror in the body x-z plane: P acts on body components, D on the wing
-# components of the left wing's frame (x_wL = P x_w, y_wL = P y_w, z_wL = -P z_w),
-# so that R_bw(left) = P R_bw D stays a proper rotation.
-_P = np.array([1.0, -1.0, 1.0])
+#: The mirror y -> -y in the body x-z plane, as the diagonal P acting on body
+#: components: a vector v of the right wing is P v for the left one, a moment
+#: (an axial vector) -P M (docs/method.md §12).
+MIRROR = np.array([1.0, -1.0, 1.0])
+# D acts on the wing components of the left wing's frame (x_wL = P x_w,
+# y_wL = P y_w, z_wL = -P z_w), so that R_bw(left) = P R_bw D stays a proper rotation.
 _D = np.array([1.0, 1.0, -1.0])
 
 
@@ -159,8 +163,8 @@ def mirror_frame(state: FrameState) -> FrameState:
     """
     return FrameState(
         t=state.t,
-        R_bw=state.R_bw * _P[:, None] * _D[None, :],
-        origin_b=state.origin_b * _P,
+        R_bw=state.R_bw * MIRROR[:, None] * _D[None, :],
+        origin_b=state.origin_b * MIRROR,
         V=state.V * _D,
         Omega=-state.Omega * _D,
         dV=state.dV * _D,
@@ -264,6 +268,21 @@ def _out(a: Array) -> Array:
     # numpy scalar for a scalar argument, array otherwise
     return a[()]
 
+
+
+class Motion(Protocol):
+    """What every wing-frame motion offers (:class:`FlappingKinematics`, the
+    validation motions): the frame state at CFD time ``t`` and the length of
+    one cycle (``None`` for a motion that does not repeat)."""
+
+    @property
+    def period(self) -> float | None:
+        """One cycle in CFD time, or ``None``."""
+        ...
+
+    def frame(self, t: ArrayLike) -> FrameState:
+        """The frame's state at CFD time ``t``."""
+        ...
 
 @dataclass(frozen=True)
 class FlappingKinematics:

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from flapcfd.wing.kinematics import FrameState
+from flapcfd.wing.kinematics import MIRROR, FrameState
 
 if TYPE_CHECKING:
     from flapcfd.case import Reference
@@ -33,8 +33,6 @@ if TYPE_CHECKING:
 __all__ = ["body_loads", "mirror_loads", "both_wings", "st_c2", "coefficients"]
 
 Array = npt.NDArray[np.float64]
-
-_P = np.array([1.0, -1.0, 1.0])
 
 
 def body_loads(state: FrameState, F_w: npt.ArrayLike, M_w: npt.ArrayLike) -> tuple[Array, Array]:
@@ -76,7 +74,7 @@ def mirror_loads(F_b: npt.ArrayLike, M_b: npt.ArrayLike) -> tuple[Array, Array]:
         P F_b and -P M_b with P = diag(1, -1, 1): the force is a polar
         vector, the moment an axial one.
     """
-    return np.asarray(F_b, dtype=float) * _P, -np.asarray(M_b, dtype=float) * _P
+    return np.asarray(F_b, dtype=float) * MIRROR, -np.asarray(M_b, dtype=float) * MIRROR
 
 
 def both_wings(state: FrameState, F_w: npt.ArrayLike, M_w: npt.ArrayLike) -> tuple[Array, Array]:

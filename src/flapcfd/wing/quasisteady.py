@@ -39,14 +39,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 
+from flapcfd.case import DICKINSON_1999_DRAG, DICKINSON_1999_LIFT
 from flapcfd.config import ConfigError
 from flapcfd.wing.geometry import Planform
-from flapcfd.wing.kinematics import FlappingKinematics, FrameState
+from flapcfd.wing.kinematics import FlappingKinematics, FrameState, Motion
 from flapcfd.wing.loads import coefficients, st_c2
 from flapcfd.results import RunResult, cycle_means
 
@@ -58,8 +59,6 @@ __all__ = [
     "BladeElements",
     "WingLoads",
     "QuasiSteadyModel",
-    "DICKINSON_1999_LIFT",
-    "DICKINSON_1999_DRAG",
     "TERMS",
     "ADDED_MASS_MODELS",
     "blade_elements",
@@ -68,23 +67,9 @@ __all__ = [
 
 Array = npt.NDArray[np.float64]
 
-#: C_L = a0 + a1 sin(a2 α - a3), a3 in degrees: the robotic Drosophila wing of
-#: Dickinson, Lehmann & Sane (1999) at Re of order 10² (α in degrees there too).
-DICKINSON_1999_LIFT = (0.225, 1.58, 2.13, 7.20)
-#: C_D = b0 - b1 cos(b2 α - b3), b3 in degrees (same source).
-DICKINSON_1999_DRAG = (1.92, 1.55, 2.04, 9.82)
 
 #: The force terms, in the order of :attr:`WingLoads.terms`.
 TERMS = ("translational", "rotational", "added_mass")
-
-
-class Motion(Protocol):
-    """A wing-frame motion (:mod:`flapcfd.wing.kinematics`)."""
-
-    @property
-    def period(self) -> float | None: ...
-
-    def frame(self, t: npt.ArrayLike) -> FrameState: ...
 
 
 @dataclass(frozen=True)
