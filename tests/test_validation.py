@@ -8,16 +8,19 @@ import pytest
 
 import flapcfd.solver.run
 from fakes import fake_factory
+from flapcfd.convergence import richardson
+from flapcfd.wing.loads import revolving_lift_drag
+from tools import markdown
 from tools import validation as V
 from flapcfd.wing.kinematics import RevolvingWing
 
 
 def test_richardson_recovers_order_and_limit():
     f = [1.0 + 0.3 * h**2 for h in (1.5**2, 1.5, 1.0)]
-    p, f0 = V.richardson(f, 1.5)
+    p, f0 = richardson(f, 1.5)
     assert p == pytest.approx(2.0, rel=1e-12) and f0 == pytest.approx(1.0, rel=1e-12)
-    assert V.richardson([1.0, 1.2, 1.1], 1.5) is None  # oscillating
-    assert V.richardson([1.0, 1.1, 1.3], 1.5) is None  # diverging
+    assert richardson([1.0, 1.2, 1.1], 1.5) is None  # oscillating
+    assert richardson([1.0, 1.1, 1.3], 1.5) is None  # diverging
 
 
 def test_dickinson_fit_values():
@@ -41,18 +44,18 @@ def test_lift_and_drag_of_a_revolving_wing():
     F_b = -D[:, None] * e + L[:, None] * np.array([0.0, 0.0, -1.0]) + 0.3 * np.cross(
         e, [0.0, 0.0, 1.0])  # plus a radial component, neither lift nor drag
     F_w = np.einsum("nji,nj->ni", fr.R_bw, F_b)
-    CL, CD = V.lift_drag(m, t, F_w, area, r2)
+    CL, CD = revolving_lift_drag(m, t, F_w, area, r2)
     np.testing.assert_allclose(CL, L / (0.5 * area), rtol=1e-12)
     np.testing.assert_allclose(CD, D / (0.5 * area), rtol=1e-6)
 
 
 def test_update_section_replaces_only_its_own_block(tmp_path):
     doc = tmp_path / "v.md"
-    V.update_section(doc, "hover", "## Hover\n\nfirst")
-    V.update_section(doc, "revolving", "## Revolving\n\nR")
+    markdown.update_section(doc, "hover", "## Hover\n\nfirst", V._HEADER)
+    markdown.update_section(doc, "revolving", "## Revolving\n\nR", V._HEADER)
     text = doc.read_text() + "\nhand-written notes\n"
     doc.write_text(text)
-    V.update_section(doc, "hover", "## Hover\n\nsecond")
+    markdown.update_section(doc, "hover", "## Hover\n\nsecond", V._HEADER)
     text = doc.read_text()
     assert text.startswith("# Validation") and "second" in text and "first" not in text
     assert text.index("Hover") < text.index("Revolving") < text.index("hand-written notes")
@@ -66,11 +69,31 @@ def test_hover_study_tables_and_figures_on_the_fake(hoverfly_case, tmp_path, mon
     assert [r.cycles for r in runs] == [4, 4, 4]
     again = V.hover_study(case, ["smoke"], tmp_path, progress=None)  # reused, not rerun
     np.testing.assert_array_equal(again[0].result.CV, runs[0].result.CV)
-    assert "| smoke |" in V.hover_markdown(again, case.ref.W_plus, [], "cmd", tmp_path)
+    prod = {"command": "cmd", "date": "2026-12-16", "machine": "here"}
+    assert "| smoke |" in V.hover_markdown(again, case.ref.W_plus, [], prod, tmp_path)
     figs = V._plot_hover(runs, case.ref.W_plus, tmp_path / "fig")
     for f in figs:
         assert f.is_file() and f.stat().st_size < 300_000
-    md = V.hover_markdown(runs, case.ref.W_plus, figs, "cmd", tmp_path)
+    md = V.hover_markdown(runs, case.ref.W_plus, figs, prod, tmp_path)
     assert md.count("| smoke | 6×7×5 | 120 | 8 | 4 |") == 1
     assert "changes do not decrease monotonically" in md  # identical fake results
     assert "](fig/hover-time-courses.png)" in md
+
+
+def test_a_section_renders_again_from_its_kept_numbers(hoverfly_case, tmp_path, monkeypatch):
+    """The page writer keeps the numbers beside the page; rendering from them
+    (no runs) gives the same section."""
+    monkeypatch.setattr(flapcfd.solver.run, "make_setup", fake_factory())
+    case = hoverfly_case.with_values(cfd={"steps_per_cycle": 8, "max_cycles": 3})
+    runs = V.hover_study(case, ["smoke", "coarse"], tmp_path / "runs", progress=None)
+    prod = {"command": "cmd", "date": "2026-12-16", "machine": "here"}
+    data = V.hover_data(runs, case.ref.W_plus, prod)
+    doc = tmp_path / "docs" / "validation.md"
+    text = V.hover_markdown(runs, case.ref.W_plus, [], prod, doc.parent)
+    kept = markdown.write_section(doc, "hover", text, data, V._HEADER)
+    assert kept == tmp_path / "docs" / "data" / "validation.hover.json"
+    back = markdown.section_data(doc, "hover")
+    again = V.hover_runs(back)
+    assert V.hover_markdown(again, back["W_plus"], [], back["produced"], doc.parent) == text
+    with pytest.raises(FileNotFoundError, match="run the study"):
+        markdown.section_data(doc, "revolving-coarse")

@@ -34,6 +34,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -42,6 +43,8 @@ from flapcfd.case import Case, load_case
 from flapcfd.io.runfile import read_record, read_run
 from flapcfd.results import RunResult
 from flapcfd.solver.run import ProgressFn, run_case
+from flapcfd.convergence import richardson
+from flapcfd.wing.loads import revolving_lift_drag
 from flapcfd.wing.quasisteady import CoefficientCurves
 
 __all__ = [
@@ -49,10 +52,12 @@ __all__ = [
     "RevolvingPoint",
     "hover_study",
     "revolving_study",
-    "lift_drag",
-    "richardson",
     "dickinson_fit",
-    "update_section",
+    "produced",
+    "hover_data",
+    "hover_runs",
+    "revolving_data",
+    "revolving_points",
     "main",
 ]
 
@@ -110,18 +115,6 @@ def hover_study(case: Case, levels: Sequence[str], workdir: Path, cycles: int | 
     return out
 
 
-def richardson(values: Sequence[float], ratio: float) -> tuple[float, float] | None:
-    """Observed order and extrapolated value from three solutions on grids
-    refined by a constant ``ratio`` (coarse to fine); ``None`` unless the
-    changes decrease monotonically."""
-    f1, f2, f3 = values[-3:]
-    d1, d2 = f2 - f1, f3 - f2
-    if d1 == 0 or d2 == 0 or d2 / d1 <= 0 or abs(d2) >= abs(d1):
-        return None
-    p = math.log(d1 / d2) / math.log(ratio)
-    return p, f3 + d2 / (ratio**p - 1)
-
-
 def _plot_hover(runs: list[HoverLevel], W_plus: float, figdir: Path) -> list[Path]:
     import matplotlib
 
@@ -171,10 +164,41 @@ def _plot_hover(runs: list[HoverLevel], W_plus: float, figdir: Path) -> list[Pat
     return paths
 
 
-def _written_by(command: str) -> str:
-    return (f"Written by `{command}` on {_dt.date.today().isoformat()} ({_machine()}); "
+def produced(command: str) -> dict[str, str]:
+    """The command, date and machine of a study, kept with its numbers."""
+    return {"command": command, "date": _dt.date.today().isoformat(), "machine": _machine()}
+
+
+def _written_by(prod: dict[str, str]) -> str:
+    return (f"Written by `{prod['command']}` on {prod['date']} ({prod['machine']}); "
             "finished run files in the work folder are reused, so the runs themselves may be "
             "older.")
+
+
+#: The entries of a run's ``meta`` that the hover section and figures use
+#: (and so are kept with the page's numbers).
+_HOVER_META = ("grid_shape", "steps_per_cycle", "change", "n_sub", "wall_s")
+
+
+def hover_data(runs: list[HoverLevel], W_plus: float, prod: dict[str, str]) -> dict[str, Any]:
+    """The numbers of the hover section, for :func:`tools.markdown.write_section`."""
+    return {"W_plus": W_plus, "produced": prod, "runs": [
+        {"level": r.level, "t": r.result.t, "CV": r.result.CV, "CH": r.result.CH,
+         "CM": r.result.CM, "cycle_CV": r.result.cycle_CV, "cycle_CH": r.result.cycle_CH,
+         "cycle_CM": r.result.cycle_CM, "periodic": r.result.periodic,
+         "meta": {k: r.result.meta[k] for k in _HOVER_META}} for r in runs]}
+
+
+def hover_runs(data: dict[str, Any]) -> list[HoverLevel]:
+    """The runs of :func:`hover_data` back, as far as the page uses them."""
+    out = []
+    for r in data["runs"]:
+        arrays = {k: np.asarray(r[k], dtype=float) for k in
+                  ("t", "CV", "CH", "CM", "cycle_CV", "cycle_CH", "cycle_CM")}
+        meta = {k: (np.asarray(v) if isinstance(v, list) and k != "grid_shape" else v)
+                for k, v in r["meta"].items()}
+        out.append(HoverLevel(r["level"], RunResult(**arrays, periodic=r["periodic"], meta=meta)))
+    return out
 
 
 def _machine() -> str:
@@ -196,8 +220,8 @@ def _machine() -> str:
             f"{numba.get_num_threads()} threads, Python {platform.python_version()}; {rev}")
 
 
-def hover_markdown(runs: list[HoverLevel], W_plus: float, figures: list[Path], command: str,
-                   docdir: Path) -> str:
+def hover_markdown(runs: list[HoverLevel], W_plus: float, figures: list[Path],
+                   prod: dict[str, str], docdir: Path) -> str:
     """The ``hover`` section of docs/validation.md."""
     rows = []
     for r in runs:
@@ -235,7 +259,7 @@ def hover_markdown(runs: list[HoverLevel], W_plus: float, figures: list[Path], c
         *(["Grid-convergence trend (levels refined by 1.5):", "", *trend, ""] if trend else []),
         figs,
         "",
-        _written_by(command),
+        _written_by(prod),
     ]
     return "\n".join(lines)
 
@@ -247,37 +271,6 @@ def dickinson_fit(alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Revolving-wing lift and drag fit of Dickinson, Lehmann & Sane (1999),
     alpha in radians (the quasi-steady model's default curves)."""
     return CoefficientCurves()(alpha)
-
-
-def lift_drag(motion, t: np.ndarray, F_w: np.ndarray, area: float,
-              r: float) -> tuple[np.ndarray, np.ndarray]:
-    """Lift and drag coefficients of one wing on ½ρU²S (U = 1, the speed
-    of the section at radius r once started).
-
-    Lift is the upward (−z) body component of the force, drag the component
-    against the horizontal direction of motion of the section at radius r.
-
-    Parameters
-    ----------
-    motion : object
-        The wing's motion (``frame(t)`` for an array of times).
-    t : ndarray
-        CFD times of the samples.
-    F_w : ndarray, shape (len(t), 3)
-        Force on the wing, wing components, ρU²c².
-    area : float
-        Area of one wing, S/c².
-    r : float
-        Radius of the reference section, units c.
-    """
-    fr = motion.frame(np.asarray(t, dtype=float))
-    F_b = np.einsum("nij,nj->ni", fr.R_bw, F_w)
-    u_w = fr.V + np.cross(fr.Omega, np.array([0.0, r, 0.0]))
-    e = np.einsum("nij,nj->ni", fr.R_bw, u_w)
-    e[:, 2] = 0.0
-    e /= np.linalg.norm(e, axis=1, keepdims=True)
-    q = 0.5 * area
-    return -F_b[:, 2] / q, -np.einsum("ni,ni->n", F_b, e) / q
 
 
 @dataclass
@@ -323,7 +316,7 @@ def revolving_study(case: Case, alphas: Sequence[float], level: str, workdir: Pa
             fresh, cycles=cycles, motion=motion,
             progress_every=24)
         t = res.t * res.meta["tau_c"]
-        CL, CD = lift_drag(motion, t, res.meta["F_w"], ref.S / ref.c**2, r2)
+        CL, CD = revolving_lift_drag(motion, t, res.meta["F_w"], ref.S / ref.c**2, r2)
         out.append(RevolvingPoint(alpha, motion.distance(t), CL, CD, window))
     return out
 
@@ -374,10 +367,23 @@ def _plot_revolving(points: list[RevolvingPoint], level: str, figdir: Path) -> l
     return paths
 
 
-def revolving_markdown(points: list[RevolvingPoint], case: Case, level: str,
-                       figures: list[Path], command: str, docdir: Path) -> str:
+def revolving_data(points: list[RevolvingPoint], Re: float, level: str,
+                   prod: dict[str, str]) -> dict[str, Any]:
+    """The numbers of a revolving-wing section, for :func:`tools.markdown.write_section`."""
+    return {"Re": Re, "level": level, "produced": prod,
+            "points": [{"alpha": p.alpha, "distance": p.distance, "CL": p.CL, "CD": p.CD,
+                        "window": p.window} for p in points]}
+
+
+def revolving_points(data: dict[str, Any]) -> list[RevolvingPoint]:
+    """The points of :func:`revolving_data` back."""
+    return [RevolvingPoint(p["alpha"], np.asarray(p["distance"]), np.asarray(p["CL"]),
+                           np.asarray(p["CD"]), p["window"]) for p in data["points"]]
+
+
+def revolving_markdown(points: list[RevolvingPoint], Re: float, level: str,
+                       figures: list[Path], prod: dict[str, str], docdir: Path) -> str:
     """The ``revolving`` section of docs/validation.md."""
-    ref = case.ref
     CLf, CDf = dickinson_fit(np.array([p.alpha for p in points]))
     rows = [f"| {math.degrees(p.alpha):g} | {p.CL_mean:.3f} | {p.CD_mean:.3f} | "
             f"{p.CL_mean / p.CD_mean:.2f} | {cl:.3f} | {cd:.3f} |"
@@ -386,7 +392,7 @@ def revolving_markdown(points: list[RevolvingPoint], case: Case, level: str,
     return "\n".join([
         f"## Revolving wing at constant angle of attack, level {level}",
         "",
-        f"The hoverfly wing (`cases/hoverfly.toml` geometry, Re = {ref.Re:.0f}) revolving about",
+        f"The hoverfly wing (`cases/hoverfly.toml` geometry, Re = {Re:.0f}) revolving about",
         "the vertical axis through its root, started from rest, the r2 section reaching unit",
         f"speed (`flapcfd.wing.kinematics.RevolvingWing`); grid level {level}. Coefficients of one",
         "wing on ½ρU²S with U the speed at r2, averaged over the steps after "
@@ -401,7 +407,7 @@ def revolving_markdown(points: list[RevolvingPoint], case: Case, level: str,
         "",
         figs,
         "",
-        _written_by(command),
+        _written_by(prod),
     ])
 
 
@@ -409,18 +415,14 @@ def revolving_markdown(points: list[RevolvingPoint], case: Case, level: str,
 
 _HEADER = """# Validation
 
-Produced by `python -m tools.validation` (see `src/flapcfd/validation.py`);
+Produced by `python -m tools.validation` (see `tools/validation.py`; the
+numbers of each section are kept in `docs/data/`, and `--from-json`
+renders a section again from them without rerunning its study);
 each study below rewrites only its own section, between its BEGIN and END
 markers.  Numbers are what the solver gave on the machine named in each
 section; nothing here is estimated or copied from the papers except the
 reference values, which are labelled.
 """
-
-
-def update_section(path: Path, name: str, text: str, header: str = _HEADER) -> None:
-    """:func:`tools.markdown.update_section` with the validation page's
-    header for a new file."""
-    markdown.update_section(path, name, text, header)
 
 
 def _floats(text: str) -> list[float]:
@@ -446,6 +448,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--figures", default=str(ROOT / "docs" / "figures"), help="PNG folder")
     p.add_argument("--fresh", action="store_true", help="rerun even if a run file exists")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--from-json", action="store_true",
+                   help="render the section and its figures again from the numbers kept in "
+                   "docs/data/ (no runs)")
     sub = p.add_subparsers(dest="study", required=True)
     h = sub.add_parser("hover", help="hoverfly at the published equilibrium on several levels")
     h.add_argument("--levels", type=_names, default=["smoke", "coarse", "medium"])
@@ -465,23 +470,33 @@ def main(argv: list[str] | None = None) -> int:
     case = load_case(args.case)
     progress = None if args.quiet else partial(print, flush=True)
     workdir, figdir, doc = Path(args.workdir), Path(args.figures), Path(args.doc)
-    workdir.mkdir(parents=True, exist_ok=True)
     command = "python -m tools.validation " + " ".join(argv if argv is not None
                                                          else sys.argv[1:])
-    if args.study == "hover":
+    section = "hover" if args.study == "hover" else f"revolving-{args.level}"
+    if args.from_json:
+        data = markdown.section_data(doc, section)
+    elif args.study == "hover":
+        workdir.mkdir(parents=True, exist_ok=True)
         if args.max_cycles:
             case = case.with_values(cfd={"max_cycles": args.max_cycles})
         runs = hover_study(case, args.levels, workdir, args.cycles, progress, args.fresh)
-        W = case.ref.W_plus
-        figs = _plot_hover(runs, W, figdir)
-        update_section(doc, "hover", hover_markdown(runs, W, figs, command, doc.parent))
+        data = hover_data(runs, case.ref.W_plus, produced(command))
     else:
+        workdir.mkdir(parents=True, exist_ok=True)
         alphas = [math.radians(a) for a in args.alphas]
         points = revolving_study(case, alphas, args.level, workdir, args.cycles,
                                  args.ramp_time, args.window, progress, args.fresh)
-        figs = _plot_revolving(points, args.level, figdir)
-        update_section(doc, f"revolving-{args.level}",
-                       revolving_markdown(points, case, args.level, figs, command, doc.parent))
+        data = revolving_data(points, case.ref.Re, args.level, produced(command))
+    if args.study == "hover":
+        runs = hover_runs(data)
+        figs = _plot_hover(runs, data["W_plus"], figdir)
+        text = hover_markdown(runs, data["W_plus"], figs, data["produced"], doc.parent)
+    else:
+        points = revolving_points(data)
+        figs = _plot_revolving(points, data["level"], figdir)
+        text = revolving_markdown(points, data["Re"], data["level"], figs, data["produced"],
+                                  doc.parent)
+    markdown.write_section(doc, section, text, data, _HEADER)
     print(f"updated {doc} and " + ", ".join(str(f) for f in figs))
     return 0
 

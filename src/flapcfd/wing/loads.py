@@ -30,7 +30,8 @@ from flapcfd.wing.kinematics import MIRROR, FrameState
 if TYPE_CHECKING:
     from flapcfd.case import Reference
 
-__all__ = ["body_loads", "mirror_loads", "both_wings", "st_c2", "coefficients"]
+__all__ = ["body_loads", "mirror_loads", "both_wings", "st_c2", "coefficients",
+           "revolving_lift_drag"]
 
 Array = npt.NDArray[np.float64]
 
@@ -122,3 +123,34 @@ def coefficients(
     F, M = both_wings(state, F_w, M_w)
     scale = 2.0 / St_c2
     return -scale * F[..., 2], scale * F[..., 0], scale * M[..., 1]
+
+
+def revolving_lift_drag(motion, t: np.ndarray, F_w: np.ndarray, area: float,
+              r: float) -> tuple[np.ndarray, np.ndarray]:
+    """Lift and drag coefficients of one wing on ½ρU²S (U = 1, the speed
+    of the section at radius r once started).
+
+    Lift is the upward (−z) body component of the force, drag the component
+    against the horizontal direction of motion of the section at radius r.
+
+    Parameters
+    ----------
+    motion : object
+        The wing's motion (``frame(t)`` for an array of times).
+    t : ndarray
+        CFD times of the samples.
+    F_w : ndarray, shape (len(t), 3)
+        Force on the wing, wing components, ρU²c².
+    area : float
+        Area of one wing, S/c².
+    r : float
+        Radius of the reference section, units c.
+    """
+    fr = motion.frame(np.asarray(t, dtype=float))
+    F_b = np.einsum("nij,nj->ni", fr.R_bw, F_w)
+    u_w = fr.V + np.cross(fr.Omega, np.array([0.0, r, 0.0]))
+    e = np.einsum("nij,nj->ni", fr.R_bw, u_w)
+    e[:, 2] = 0.0
+    e /= np.linalg.norm(e, axis=1, keepdims=True)
+    q = 0.5 * area
+    return -F_b[:, 2] / q, -np.einsum("ni,ni->n", F_b, e) / q
