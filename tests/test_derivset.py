@@ -13,10 +13,12 @@ from derivs.derivset import (
 
     derivative_set_from_text,
 
+)
+from derivs.resultsfile import (
     load_derivative_set,
-
     read_derivative_set_h5,
-
+    read_derivatives,
+    write_derivatives,
 )
 
 from derivs.problem import CONTROL_NAMES, STABILITY_NAMES
@@ -153,7 +155,7 @@ def test_h5_round_trip(tmp_path, published, with_control):
     d = published if with_control else replace(published, control=None)
     path = tmp_path / "d.h5"
     with h5py.File(path, "w") as f:
-        d.write_h5(f.create_group("derivatives"))
+        write_derivatives(f, d)
     with h5py.File(path, "r") as f:
         g = f["derivatives"]
         assert list(g["stability"].attrs["names"]) == list(STABILITY_NAMES)
@@ -163,7 +165,7 @@ def test_h5_round_trip(tmp_path, published, with_control):
             assert list(g["control"].attrs["units"]) == ["1/rad"] * 12
         else:
             assert "control" not in g
-        back = DerivativeSet.read_h5(g)
+        back = read_derivatives(f)
     assert back.stability == d.stability
     assert back.control == d.control
     for k in ("m_plus", "Iy_plus", "g_plus", "wingbeat_frequency_hz", "name", "description"):
@@ -174,7 +176,7 @@ def test_read_from_results_file(tmp_path, published):
     path = tmp_path / "results.h5"
     with h5py.File(path, "w") as f:
         stamp(f, "derivs-results", published.inputs())
-        published.write_h5(f.create_group("derivatives"))
+        write_derivatives(f, published)
     d = load_derivative_set(path)  # recognised by content, not by name
     assert d.stability == published.stability and d.control == published.control
     assert d.text == published.text
@@ -189,8 +191,8 @@ def test_results_file_errors(tmp_path, published):
         load_derivative_set(empty)
     broken = tmp_path / "broken.h5"
     with h5py.File(broken, "w") as f:
-        g = f.create_group("derivatives")
-        published.write_h5(g)
+        write_derivatives(f, published)
+        g = f["derivatives"]
         g["stability"][3] = np.nan
         del g.attrs["g_plus"]
     with pytest.raises(ConfigError, match=r"derivatives/stability: Xw not finite"):

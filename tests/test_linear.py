@@ -11,12 +11,10 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from derivs.derivset import load_derivative_set
 from derivs.linear import (
     DECOUPLED_PAIRS,
     AnalysisSettings,
     DesignError,
-    LinearAnalysis,
     LinearModel,
     analyze,
     controllability,
@@ -28,6 +26,7 @@ from derivs.linear import (
     system_matrices,
 )
 from derivs.problem import CONTROLS
+from derivs.resultsfile import load_derivative_set, read_linear, write_linear
 
 # SPEC §10, as printed.
 A_SPEC = np.array([
@@ -421,13 +420,13 @@ def _assert_same(a, b):
 def test_h5_round_trip(tmp_path, analysis, other, which):
     a = analysis if which == "hoverfly" else analyze(other)
     with h5py.File(tmp_path / "a.h5", "w") as f:
-        a.write_h5(f.create_group("linear"))
+        write_linear(f, a)
     with h5py.File(tmp_path / "a.h5", "r") as f:
         g = f["linear"]
         assert np.array_equal(g["A"][()], a.model.A)
         assert ("B" in g) == (which == "hoverfly")
         assert np.array_equal(g["eigenvalues"][()], a.eigenvalues)
-        back = LinearAnalysis.read_h5(g)
+        back = read_linear(f)
     _assert_same(a, back)
 
 

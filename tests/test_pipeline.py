@@ -27,7 +27,7 @@ from derivs.problem import (
 )
 from derivs.case import derivs_case
 from derivs.cli import main
-from derivs.derivset import read_derivative_set_h5
+from derivs.resultsfile import read_derivative_set_h5
 from derivs.pipeline import run_pipeline
 from derivs.store import RunStore, StoreLockedError, StoreMismatchError
 from derivs.trim import TrimError

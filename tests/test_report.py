@@ -8,7 +8,7 @@ import pytest
 from derivs.aero import AnalyticAero
 from derivs.case import derivs_case
 from derivs.cli import main
-from derivs.derivset import load_derivative_set
+from derivs.resultsfile import load_derivative_set
 from derivs.pipeline import run_pipeline
 from derivs.report import default_report_dir, write_report
 from flapcfd.config import ConfigError

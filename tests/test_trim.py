@@ -12,6 +12,7 @@ from derivs.aero import AnalyticAero
 
 from derivs.problem import EvalPoint
 from derivs.case import TrimSettings
+from derivs.resultsfile import write_equilibrium
 from derivs.trim import trim, trim_request
 
 
@@ -114,7 +115,7 @@ def test_trim_starts_from_hover(model, start, hoverfly_case):
 def test_equilibrium_writes_itself(model, start, hoverfly_case, tmp_path):
     eq = trim(Counting(model), start, hoverfly_case.ref.W_plus, TrimSettings())
     with h5py.File(tmp_path / "e.h5", "w") as f:
-        eq.write_h5(f.create_group("equilibrium"))
+        write_equilibrium(f, eq)
     with h5py.File(tmp_path / "e.h5", "r") as f:
         g = f["equilibrium"]
         assert g.attrs["key"] == eq.point.key()

@@ -19,7 +19,6 @@ missing), the convention of :mod:`tools.validation`.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import platform
@@ -27,16 +26,26 @@ import re
 import sys
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from flapcfd.case import case_from_text
 from tools.markdown import update_section
-from flapcfd.io.provenance import h5_text
 
 from derivs.problem import CONTROL_NAMES, STABILITY_NAMES, VARIABLES
-from derivs.derivset import DerivativeSet, load_derivative_set
 from derivs.linear import LinearAnalysis, analyze
+from derivs.resultsfile import (
+    load_derivative_set,
+    open_results,
+    read_derivatives,
+    read_equilibrium,
+    read_fits,
+    read_linear,
+    read_root,
+    read_run,
+    read_run_index,
+    read_runs_header,
+    read_series,
+)
 from derivs.pipeline import _START_TEXT
 from derivs.report import _CONTROL_VARS, _derivative_rows, _md_table, published_set_for
 
@@ -153,51 +162,51 @@ def pipeline_section(results: str | Path, *, title: str, command: str,
         The pipeline's own part of ``wall_s`` (:func:`pipeline_elapsed`).
     """
     results = Path(results)
-    with h5py.File(results, "r") as f:
-        case = case_from_text(h5_text(f["input/case"][()]), f"{results}:/input/case")
+    with open_results(results) as f:
+        root = read_root(f)
+        case = case_from_text(root["input/case"], f"{results}:/input/case")
         if published is None:
-            published = published_set_for(h5_text(f.attrs.get("case_source", "")), case.name)
+            published = published_set_for(root.get("case_source", ""), case.name)
         if published is None:
             raise ValueError(f"{results}: no published derivative set found; give one")
         pub = load_derivative_set(published)
-        dset = DerivativeSet.read_h5(f["derivatives"], source=f"{results}:derivatives")
-        analysis = LinearAnalysis.read_h5(f["linear"])
-        settings = json.loads(h5_text(f["runs"].attrs["settings"]))
-        eq = f["equilibrium"]
-        a = {k: (h5_text(v) if isinstance(v, (bytes, str)) else v) for k, v in eq.attrs.items()}
-        res = eq["residual"][()]
-        hist_roles = [h5_text(r) for r in eq["history"]["role"][()]]
+        dset = read_derivatives(f, source=f"{results}:derivatives")
+        analysis = read_linear(f)
+        settings = read_runs_header(f).settings
+        eq = read_equilibrium(f)
+        a = eq.attrs
+        res = eq.residual
+        hist_roles = eq.role
+        series = read_series(f)
         where = {}  # run key -> what it was: 'trim' or 'series u +0.05'
-        for key in f["equilibrium"]["history"]["key"].asstr()[()]:
+        for key in eq.keys:
             where[key] = "trim"
-        for var in f["series"]:
-            sg = f["series"][var]
-            for key, off in zip(sg["key"].asstr()[()], sg["offset"][()]):
+        for var, sg in series.items():
+            for key, off in zip(sg.keys, sg.offset):
                 shown = f"{math.degrees(off):+g} deg" if var in _CONTROL_VARS else f"{off:+g}"
                 where.setdefault(key, f"series {var} {shown}")
         runs = []
         cycle_walls: list[float] = []
         unused = 0  # stored runs this pipeline did not use (another case's)
-        for key, g in f["runs"].items():
+        for key, attrs in read_run_index(f).items():
             if key not in where:
                 unused += 1
                 continue
-            meta = g["meta"]
-            if "wall_s" in meta and "steps_per_cycle" in meta.attrs:
-                w, n = meta["wall_s"][()], int(meta.attrs["steps_per_cycle"])
+            run = read_run(f, key)
+            meta = run.meta
+            if isinstance(meta.get("wall_s"), np.ndarray) and "steps_per_cycle" in meta:
+                w, n = meta["wall_s"], int(meta["steps_per_cycle"])
                 cycle_walls += [float(w[i:i + n].sum()) for i in range(0, len(w) - n + 1, n)]
-            runs.append((key, len(g["cycle_CV"]), bool(g.attrs["periodic"]),
-                         float(g.attrs["wall_s"]),
-                         float(g["meta"].attrs["change"]) if "change" in g["meta"].attrs
-                         else math.nan))
-        fit_order = int(f["series"]["u"].attrs["fit_order"])
-        series_sizes = {v: len(f["series"][v]["offset"]) - 1 for v in VARIABLES
-                        if v in f["series"]}
-        created = h5_text(f.attrs.get("created", "?"))
-        case_source = h5_text(f.attrs.get("case_source", "?"))
-        model = h5_text(f.attrs.get("aero_model", "?"))
-        numba_version = h5_text(f.attrs.get("numba_version", "?"))
-        fits = f["fits"]
+            runs.append((key, len(run.cycle_CV), bool(attrs["periodic"]),
+                         float(attrs["wall_s"]),
+                         float(meta["change"]) if "change" in meta else math.nan))
+        fit_order = series["u"].fit_order
+        series_sizes = {v: len(series[v].offset) - 1 for v in VARIABLES if v in series}
+        created = root.get("created", "?")
+        case_source = root.get("case_source", "?")
+        model = root.get("aero_model", "?")
+        numba_version = root.get("numba_version", "?")
+        fits = read_fits(f)
         pvals = {**pub.stability, **(pub.control or {})}
         head = ["derivative", "this run", "published", "ratio", "fit residual (RMS)",
                 "std. error"]
@@ -205,11 +214,11 @@ def pipeline_section(results: str | Path, *, title: str, command: str,
         other_eq: list[dict[str, float]] = []  # equilibrium angles (rad) by name
         other_analyses: list[LinearAnalysis] = []
         for path, label in compare:
-            with h5py.File(path, "r") as g:
-                oset = DerivativeSet.read_h5(g["derivatives"], source=str(path))
-                other_eq.append({k: float(g["equilibrium"].attrs[k])
+            with open_results(path) as g:
+                oset = read_derivatives(g, source=str(path))
+                other_eq.append({k: float(read_equilibrium(g).attrs[k])
                                  for k in PUBLISHED_EQUILIBRIUM_DEG})
-                other_analyses.append(LinearAnalysis.read_h5(g["linear"]))
+                other_analyses.append(read_linear(g))
             others.append({**oset.stability, **(oset.control or {})})
             head.append(label)
         if len(compare) == 1:
@@ -333,8 +342,8 @@ def main(argv: list[str] | None = None) -> int:
                    "the document) shown after the derivatives; repeatable")
     p.add_argument("--note-file", default=None, help="paragraph(s) to put under the heading")
     args = p.parse_args(argv)
-    with h5py.File(args.results, "r") as f:
-        level = json.loads(h5_text(f["runs"].attrs["settings"])).get("level", "?")
+    with open_results(args.results) as f:
+        level = read_runs_header(f).settings.get("level", "?")
     title = args.title or f"The whole pipeline with the CFD, level {level}"
     text = pipeline_section(
         args.results, title=title, command=args.command, wall_s=args.wall_s,

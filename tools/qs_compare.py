@@ -22,24 +22,30 @@ Nothing is run except the quasi-steady model at the one point (milliseconds).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from flapcfd.case import Case, case_from_text
 from tools.markdown import update_section
-from flapcfd.io.provenance import h5_text
 
 from derivs.problem import CONTROL_NAMES, EvalPoint, STABILITY_NAMES
 from derivs.aero_qs import QuasiSteadyAero
-from derivs.derivset import DerivativeSet, load_derivative_set
-from derivs.linear import LinearAnalysis
 from derivs.report import _md_table, _reference_label, published_set_for
-from derivs.store import read_stored_run
+from derivs.resultsfile import (
+    holds,
+    load_derivative_set,
+    open_results,
+    read_derivatives,
+    read_equilibrium,
+    read_linear,
+    read_root,
+    read_run,
+    read_runs_header,
+    run_keys,
+)
 
 __all__ = ["comparison_section", "main"]
 
@@ -48,28 +54,28 @@ _ANGLES = (("αd (deg)", "alpha_d"), ("αu (deg)", "alpha_u"), ("φ̄ (deg)", "p
 
 def _read(path: Path) -> dict:
     """What the comparison needs from one results file."""
-    with h5py.File(path, "r") as f:
-        if "derivatives" not in f or "equilibrium" not in f:
+    with open_results(path) as f:
+        eq = read_equilibrium(f)
+        if eq is None or not holds(f, "derivatives"):
             raise ValueError(f"{path}: not a finished derivs run (no derivatives/equilibrium)")
-        settings = h5_text(f["runs"].attrs["settings"])
+        root = read_root(f)
         return {
-            "case": case_from_text(h5_text(f["input/case"][()]), f"{path}:/input/case"),
-            "model": h5_text(f.attrs.get("aero_model", "?")),
-            "case_source": h5_text(f.attrs.get("case_source", "")),
-            "settings": json.loads(settings),
-            "derivatives": DerivativeSet.read_h5(f["derivatives"], source=f"{path}:derivatives"),
-            "eigenvalues": LinearAnalysis.read_h5(f["linear"]).eigenvalues,
-            "equilibrium": {n: math.degrees(float(f["equilibrium"].attrs[n]))
-                            for _, n in _ANGLES},
+            "case": case_from_text(root["input/case"], f"{path}:/input/case"),
+            "model": root.get("aero_model", "?"),
+            "case_source": root.get("case_source", ""),
+            "settings": read_runs_header(f).settings,
+            "derivatives": read_derivatives(f, source=f"{path}:derivatives"),
+            "eigenvalues": read_linear(f).eigenvalues,
+            "equilibrium": {n: math.degrees(float(eq.attrs[n])) for _, n in _ANGLES},
         }
 
 
 def _cfd_run_at(path: Path, point: EvalPoint):
-    with h5py.File(path, "r") as f:
+    with open_results(path) as f:
         key = point.key()
-        if key not in f["runs"]:
+        if key not in run_keys(f):
             raise ValueError(f"{path}: no stored CFD run at {point.describe()} (key {key})")
-        return read_stored_run(f["runs"][key])
+        return read_run(f, key)
 
 
 def _last_cycle(run):

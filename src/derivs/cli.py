@@ -21,8 +21,8 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from derivs.derivset import load_derivative_set
-    from derivs.linear import analyze, stored_settings, write_results
+    from derivs.linear import analyze
+    from derivs.resultsfile import load_derivative_set, stored_settings, write_results
     from derivs.linear_report import format_report, write_figures
 
     src = Path(args.file)

@@ -27,32 +27,29 @@ A derivative set is a TOML file::
 Keys are checked with :mod:`flapcfd.config`: unknown or missing keys, wrong
 types and non-finite numbers are :class:`~flapcfd.config.ConfigError` naming
 the file and the ``table.key``.  The same set is stored in the ``derivatives/``
-group of a results HDF5 file (``docs/hdf5-schema.md``), and
-:func:`load_derivative_set` reads either form.
+group of a results HDF5 file (``docs/hdf5-schema.md``), written and read by
+:mod:`derivs.resultsfile`, whose :func:`~derivs.resultsfile.load_derivative_set`
+reads either form.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from flapcfd.case import load_case
 from flapcfd.config import (
-    ConfigError, Field, Table, dump_toml, parse_toml, read_toml, validate,
+    ConfigError, Field, Table, dump_toml, parse_toml, validate,
 )
-from flapcfd.io.provenance import h5_text
 
 from derivs.problem import CONTROL_NAMES, CONTROL_SUFFIX, STABILITY_NAMES
 
 __all__ = [
     "INSECT_NAMES",
     "DerivativeSet",
-    "load_derivative_set",
     "derivative_set_from_text",
-    "read_derivative_set_h5",
 ]
 
 #: The scaling quantities of SPEC §2 / §10.
@@ -199,69 +196,6 @@ class DerivativeSet:
             out["case"] = self.case_text
         return out
 
-    def write_h5(self, group: h5py.Group) -> None:
-        """Write the set into ``group`` (the ``derivatives/`` group of a results file).
-
-        Datasets ``stability`` (9,) and, when present, ``control`` (12,), float64,
-        with attributes ``names`` and ``units``; the scaling quantities, ``name``,
-        ``description`` and ``source`` as attributes of the group.
-        """
-        for key in ("stability", "control"):
-            if key in group:
-                del group[key]
-        ds = group.create_dataset("stability", data=self.stability_array())
-        ds.attrs["names"] = list(STABILITY_NAMES)
-        ds.attrs["units"] = ["1"] * len(STABILITY_NAMES)
-        ds.attrs["doc"] = "non-dimensional derivatives of X+, Z+, M+ by u+, w+, q+ (SPEC §4)"
-        if self.control is not None:
-            dc = group.create_dataset("control", data=self.control_array())
-            dc.attrs["names"] = list(CONTROL_NAMES)
-            dc.attrs["units"] = ["1/rad"] * len(CONTROL_NAMES)
-            dc.attrs["doc"] = "derivatives of X+, Z+, M+ by Phi, alpha1, phi_bar, alpha2 per rad"
-        for k in INSECT_NAMES:
-            group.attrs[k] = float(getattr(self, k))
-        group.attrs["name"] = self.name
-        group.attrs["description"] = self.description
-        group.attrs["source"] = self.source
-        if self.case_path:
-            group.attrs["case"] = self.case_path
-
-    @classmethod
-    def read_h5(cls, group: h5py.Group, source: str | None = None) -> "DerivativeSet":
-        """Read a set written by :meth:`write_h5`; errors name ``source``."""
-        where = source or f"{group.file.filename}:{group.name}"
-
-        def table(key: str, names: tuple[str, ...]) -> dict[str, float] | None:
-            if key not in group:
-                return None
-            ds = group[key]
-            stored = [h5_text(n) for n in ds.attrs.get("names", [])]
-            values = np.asarray(ds[()], dtype=float)
-            if stored != list(names) or values.shape != (len(names),):
-                raise ConfigError(
-                    f"{where}/{key}: expected {len(names)} values named {', '.join(names)}"
-                )
-            bad = [n for n, v in zip(names, values) if not np.isfinite(v)]
-            if bad:
-                raise ConfigError(f"{where}/{key}: {', '.join(bad)} not finite")
-            return {n: float(v) for n, v in zip(names, values)}
-
-        stability = table("stability", STABILITY_NAMES)
-        if stability is None:
-            raise ConfigError(f"{where}: no 'stability' dataset")
-        missing = [k for k in INSECT_NAMES if k not in group.attrs]
-        if missing:
-            raise ConfigError(f"{where}: missing attribute(s) {', '.join(missing)}")
-        return cls(
-            stability=stability,
-            control=table("control", CONTROL_NAMES),
-            **{k: float(group.attrs[k]) for k in INSECT_NAMES},
-            name=h5_text(group.attrs.get("name", "")),
-            description=h5_text(group.attrs.get("description", "")),
-            source=where,
-            case_path=h5_text(group.attrs.get("case", "")),
-        )
-
 
 def derivative_set_from_text(
     text: str, source: str = "<derivatives>", base: Path | None = None
@@ -336,37 +270,3 @@ def derivative_set_from_text(
         case_text=case_text,
         case_path=case_path,
     )
-
-
-def read_derivative_set_h5(path: str | Path, group: str = "derivatives") -> DerivativeSet:
-    """Read the derivative set stored in a results HDF5 file.
-
-    The input text is taken from the file's provenance (``/input/derivatives``)
-    when present.
-    """
-    path = Path(path)
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot open as HDF5 ({exc})") from None
-    with f:
-        if group not in f:
-            raise ConfigError(f"{path}: no '{group}/' group: not a results file with derivatives")
-        dset = DerivativeSet.read_h5(f[group], source=f"{path}:{group}")
-        text = h5_text(f["input/derivatives"][()]) if "input/derivatives" in f else ""
-        case_text = h5_text(f["input/case"][()]) if "input/case" in f else ""
-    return replace(dset, text=text, case_text=case_text)
-
-
-def load_derivative_set(path: str | Path) -> DerivativeSet:
-    """Read a derivative set from a TOML file or a results HDF5 file.
-
-    The kind is recognised from the content (the HDF5 signature), not the
-    file name.  Errors are :class:`~flapcfd.config.ConfigError` naming the
-    file and the key.
-    """
-    path = Path(path)
-    if path.is_file() and h5py.is_hdf5(path):
-        return read_derivative_set_h5(path)
-    _, text = read_toml(path)
-    return derivative_set_from_text(text, str(path))

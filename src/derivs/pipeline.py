@@ -28,15 +28,13 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-import h5py
-
 from flapcfd.case import Case
 from flapcfd.results import RunResult
 
-from derivs import __version__
 from derivs.aero import AeroModel
 from derivs.parallel import MPIExecutor, SerialExecutor, Task
 from derivs.problem import VARIABLES, EvalPoint
+from derivs.resultsfile import open_results, read_equilibrium, write_equilibrium, write_pipeline
 from derivs.case import DerivsCase
 from derivs.derivset import DerivativeSet
 from derivs.linear import LinearAnalysis, analyze
@@ -206,24 +204,6 @@ class PipelineResult:
     n_evaluated: int
     n_reused: int
 
-    def write_h5(self, f: h5py.File) -> None:
-        """Write ``equilibrium/``, ``series/``, ``fits/``, ``derivatives/``,
-        ``linear/`` into an open results file (replacing earlier ones)."""
-        for name in ("equilibrium", "series", "fits", "derivatives", "linear"):
-            if name in f:
-                del f[name]
-        f.attrs["derivs_version"] = __version__
-        f.attrs["case_name"] = self.case_name
-        f.attrs["case_source"] = self.case_source
-        f.attrs["aero_model"] = self.model_name
-        self.equilibrium.write_h5(f.create_group("equilibrium"))
-        sg, fg = f.create_group("series"), f.create_group("fits")
-        for var, s in self.series.items():
-            s.write_h5(sg.create_group(var))
-            s.write_fits_h5(fg)
-        self.derivatives.write_h5(f.create_group("derivatives"))
-        self.analysis.write_h5(f.create_group("linear"))
-
     def summary(self) -> dict[str, Any]:
         """JSON-ready: the linear analysis's summary plus ``equilibrium``,
         ``derivatives`` (``stability``, ``control`` by name), ``fits``
@@ -336,17 +316,15 @@ def trim_start(store: RunStore, requested: EvalPoint, request: dict[str, Any], r
     start_from : str
         ``rule``, ``"stored"``, or the earlier trim's when replaying it.
     """
-    with h5py.File(store.path, "r") as f:
-        if "equilibrium" not in f:
-            return requested, rule
-        g = f["equilibrium"]
-        h = g["history"]
-        # an equilibrium written before trims recorded their request counts
-        # as one asked for another path
-        if "request" in g.attrs and json.loads(g.attrs["request"]) == request:
-            first = dict(zip(h["inputs"].attrs["columns"], h["inputs"][0]))
-            return EvalPoint.from_dict(first), str(g.attrs["start_from"])
-        keys = list(h["key"].asstr()[()])
+    with open_results(store.path) as f:
+        eq = read_equilibrium(f)
+    if eq is None:
+        return requested, rule
+    # an equilibrium written before trims recorded their request counts
+    # as one asked for another path
+    if eq.request is not None and eq.request == request:
+        return eq.start(), str(eq.start_from)
+    keys = eq.keys
     records = {r.key: r for r in store.records()}
     best, best_r = None, math.inf
     for key in keys:
@@ -438,9 +416,7 @@ def _run(dcase: DerivsCase, model: AeroModel, out: Path,
                   start_from=start_from, requested=requested)
         progress.trim_done()
         with store.transaction() as f:
-            if "equilibrium" in f:
-                del f["equilibrium"]
-            eq.write_h5(f.create_group("equilibrium"))
+            write_equilibrium(f, eq)
         if not eq.converged:
             raise TrimError(
                 f"{case.source}: trim did not converge in {eq.iterations} iterations: "
@@ -467,7 +443,7 @@ def _run(dcase: DerivsCase, model: AeroModel, out: Path,
             n_reused=evaluate.n_reused,
         )
         with store.transaction() as f:
-            result.write_h5(f)
+            write_pipeline(f, result)
         log(f"[derivs] done: {evaluate.n_evaluated} evaluated, {evaluate.n_reused} reused; "
             f"results in {out}")
     return result

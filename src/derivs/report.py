@@ -10,23 +10,35 @@ eigenvalues beside those of the published set).
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
-import h5py
 import numpy as np
 from matplotlib.figure import Figure
 
 from flapcfd.case import case_from_text, load_case
 from flapcfd.config import ConfigError
-from flapcfd.io.provenance import h5_text
 
 from derivs import linear_report
 from derivs.problem import CONTROL_NAMES, STABILITY_NAMES, VARIABLES, VARIABLE_INFO
-from derivs.derivset import DerivativeSet, load_derivative_set
+from derivs.derivset import DerivativeSet
 from derivs.linear import LinearAnalysis, analyze
-from derivs.store import FORMAT, read_stored_run
+from derivs.resultsfile import (
+    StoredEquilibrium,
+    StoredFit,
+    finished,
+    is_hdf5,
+    load_derivative_set,
+    open_results,
+    read_derivatives,
+    read_equilibrium,
+    read_fits,
+    read_linear,
+    read_root,
+    read_run,
+    read_runs_header,
+    read_series,
+)
 
 __all__ = ["write_report", "default_report_dir", "published_set_for"]
 
@@ -128,12 +140,12 @@ def _ratio(value: float, published: float) -> str:
 
 
 def _derivative_rows(names: tuple[str, ...], values: dict[str, float],
-                     fits: h5py.Group, published: dict[str, float] | None) -> list[list[str]]:
+                     fits: dict[str, StoredFit],
+                     published: dict[str, float] | None) -> list[list[str]]:
     rows = []
     for n in names:
-        g = fits[n]
-        se = float(g.attrs["stderr"])
-        row = [f"{n}⁺", f"{values[n]:+.4f}", f"{float(g.attrs['residual_rms']):.2e}",
+        se = fits[n].stderr
+        row = [f"{n}⁺", f"{values[n]:+.4f}", f"{fits[n].residual_rms:.2e}",
                "—" if math.isnan(se) else f"{se:.2e}"]
         if published is not None:
             p = published.get(n)
@@ -142,31 +154,29 @@ def _derivative_rows(names: tuple[str, ...], values: dict[str, float],
     return rows
 
 
-def _equilibrium_section(f: h5py.File, case_kin: dict, fig_name: str | None) -> str:
-    eq = f["equilibrium"]
+def _equilibrium_section(eq: StoredEquilibrium, case_kin: dict, fig_name: str | None) -> str:
     a = eq.attrs
-    res = eq["residual"][()]
-    tol = float(a["tolerance"])
-    h = eq["history"]
-    inputs, hres = h["inputs"][()], h["residual"][()]
+    res = eq.residual
+    tol = eq.tolerance
+    inputs, hres = eq.inputs, eq.history_residual
     rows = [[label, f"{math.degrees(a[name]):.3f}", f"{case_kin[name + '_deg']:g}",
              f"{math.degrees(start):.3f}"]
             for label, name, start in zip(("αd (deg)", "αu (deg)", "φ̄ (deg)"),
                                           ("alpha_d", "alpha_u", "phi_bar"), inputs[0])]
     # equilibria written before trims recorded their start began at the case
-    start_from = h5_text(a.get("start_from", "case"))
-    hist = [[str(int(it)), h5_text(role), f"{math.degrees(p[0]):.4f}", f"{math.degrees(p[1]):.4f}",
+    start_from = eq.start_from or "case"
+    hist = [[str(int(it)), role, f"{math.degrees(p[0]):.4f}", f"{math.degrees(p[1]):.4f}",
              f"{math.degrees(p[2]):.4f}", *(f"{r:+.2e}" for r in rr)]
-            for it, role, p, rr in zip(h["iteration"][()], h["role"][()], inputs, hres)]
-    state = "converged" if bool(a["converged"]) else "**not converged**"
+            for it, role, p, rr in zip(eq.iteration, eq.role, inputs, hres)]
+    state = "converged" if eq.converged else "**not converged**"
     figure = ([f"![C_V, C_H, C_M over the last cycle at equilibrium]({fig_name})"]
               if fig_name else [])
     return "\n\n".join([
         "## Equilibrium",
         _md_table(["", "this run", "case file", f"start of the trim ({start_from})"], rows),
         f"Residuals X̄⁺ = {res[0]:+.2e}, Z̄⁺ + W⁺ = {res[1]:+.2e}, M̄⁺ = {res[2]:+.2e} "
-        f"(tolerance {tol:g}, W⁺ = {float(a['W_plus']):.4f}); {state} after "
-        f"{int(a['iterations'])} {h5_text(a['method'])} step(s), {len(hist)} evaluation(s).",
+        f"(tolerance {tol:g}, W⁺ = {eq.W_plus:.4f}); {state} after "
+        f"{eq.iterations} {eq.method} step(s), {len(hist)} evaluation(s).",
         "Trim history:",
         _md_table(["iteration", "role", "αd (deg)", "αu (deg)", "φ̄ (deg)", "X̄⁺", "Z̄⁺ + W⁺",
                    "M̄⁺"], hist),
@@ -178,11 +188,12 @@ def _reference_label(published: str | Path | None) -> str:
     """How the tables name the set compared with: "published" for a
     derivative-set file, the aerodynamic model's name (e.g. "cfd (level
     smoke)") for another results file."""
-    if published is None or not (Path(published).is_file() and h5py.is_hdf5(published)):
+    if published is None or not is_hdf5(published):
         return "published"
-    with h5py.File(published, "r") as f:
-        model = h5_text(f.attrs.get("aero_model", "other run"))
-        settings = json.loads(h5_text(f["runs"].attrs["settings"])) if "runs" in f else {}
+    with open_results(published, strict=False) as f:
+        model = read_root(f).get("aero_model", "other run")
+        header = read_runs_header(f)
+    settings = header.settings if header is not None else {}
     return f"{model} (level {settings['level']})" if settings.get("level") else model
 
 
@@ -228,103 +239,102 @@ def write_report(results: str | Path, out: str | Path | None = None,
     """
     results = Path(results)
     folder = Path(out) if out is not None else default_report_dir(results)
-    try:
-        f = h5py.File(results, "r")
-    except OSError as exc:
-        raise ConfigError(f"{results}: cannot open as HDF5 ({exc})") from None
-    with f:
-        if h5_text(f.attrs.get("format", "")) != FORMAT or "linear" not in f:
+    with open_results(results) as f:
+        if not finished(f):
             raise ConfigError(f"{results}: not a finished derivs results file "
                               "(no linear/ group; run derivs run to the end first)")
-        case = case_from_text(h5_text(f["input/case"][()]), f"{results}:/input/case")
-        case_source = h5_text(f.attrs.get("case_source", ""))
+        root = read_root(f)
+        case = case_from_text(root["input/case"], f"{results}:/input/case")
+        case_source = root.get("case_source", "")
         if published is None and case_source:
             published = published_set_for(case_source, case.name)
         pub: DerivativeSet | None = load_derivative_set(published) if published else None
         ref_label = _reference_label(published)
         folder.mkdir(parents=True, exist_ok=True)
-        dset = DerivativeSet.read_h5(f["derivatives"], source=f"{results}:derivatives")
-        analysis = LinearAnalysis.read_h5(f["linear"])
-        model = h5_text(f.attrs.get("aero_model", "?"))
-        settings = json.loads(h5_text(f["runs"].attrs["settings"]))
-        n_runs = len(f["runs"])
+        dset = read_derivatives(f, source=f"{results}:derivatives")
+        analysis = read_linear(f)
+        model = root.get("aero_model", "?")
+        runs = read_runs_header(f)
+        settings = runs.settings
+        n_runs = runs.count
+        eq = read_equilibrium(f)
+        series = read_series(f)
+        fits = read_fits(f)
+        run = read_run(f, eq.key) if figures else None
 
-        if figures:
-            run = read_stored_run(f["runs"][h5_text(f["equilibrium"].attrs["key"])])
-            plot_equilibrium(run.t, run.CV, run.CH, run.CM,
-                             f"{case.name} at equilibrium ({model})").savefig(
-                folder / "equilibrium.png", dpi=110)
-        parts = [
-            f"# Stability and control derivatives: {case.name}",
-            f"Results file `{results}`, written by derivs {h5_text(f.attrs.get('derivs_version'))} "
-            f"(flapcfd {h5_text(f.attrs.get('creator_version'))}) on "
-            f"{h5_text(f.attrs.get('created'))}. Aerodynamic model **{model}**"
-            + (f", grid level `{settings['level']}`" if "level" in settings else "")
-            + f"; {n_runs} stored evaluation(s).",
-        ]
-        description = h5_text(f["runs"].attrs.get("description", ""))
-        if description:
-            parts.append(f"*Aerodynamic model: {description}.*")
-        parts.append(_equilibrium_section(f, case["kinematics"],
-                                          "equilibrium.png" if figures else None))
+    if run is not None:
+        plot_equilibrium(run.t, run.CV, run.CH, run.CM,
+                         f"{case.name} at equilibrium ({model})").savefig(
+            folder / "equilibrium.png", dpi=110)
+    parts = [
+        f"# Stability and control derivatives: {case.name}",
+        f"Results file `{results}`, written by derivs {root.get('derivs_version')} "
+        f"(flapcfd {root.get('creator_version')}) on "
+        f"{root.get('created')}. Aerodynamic model **{model}**"
+        + (f", grid level `{settings['level']}`" if "level" in settings else "")
+        + f"; {n_runs} stored evaluation(s).",
+    ]
+    if runs.description:
+        parts.append(f"*Aerodynamic model: {runs.description}.*")
+    parts.append(_equilibrium_section(eq, case["kinematics"],
+                                      "equilibrium.png" if figures else None))
 
-        parts.append("## Series and fits")
-        fits = f["fits"]
-        data: dict[str, dict[str, np.ndarray]] = {}
-        coeffs: dict[str, dict[str, np.ndarray]] = {}
-        for var in (v for v in VARIABLES if v in f["series"]):
-            g = f["series"][var]
-            data[var] = {k: g[k][()] for k in ("offset", "X", "Z", "M")}
-            coeffs[var] = {h5_text(fits[n].attrs["force"]): fits[n]["coefficients"][()]
-                           for n in (*STABILITY_NAMES, *CONTROL_NAMES)
-                           if h5_text(fits[n].attrs["series"]) == var}
-            label, unit = VARIABLE_INFO[var]
-            scale, shown = (180.0 / math.pi, "deg") if var in _CONTROL_VARS else (1.0, unit)
-            parts.append(f"{label} ({shown}) at " + ", ".join(
-                f"{v * scale:+g}" for v in data[var]["offset"]) + ".")
-        if figures:
-            for kind, group in (("stability", VARIABLES[:3]), ("control", VARIABLES[3:])):
-                png = f"series_{kind}.png"
-                plot_series(list(group), data, coeffs,
-                            f"{case.name}: {kind} series ({model})").savefig(folder / png,
-                                                                             dpi=110)
-                parts.append(f"![{kind} series and fits]({png})")
+    parts.append("## Series and fits")
+    data: dict[str, dict[str, np.ndarray]] = {}
+    coeffs: dict[str, dict[str, np.ndarray]] = {}
+    for var in (v for v in VARIABLES if v in series):
+        g = series[var]
+        data[var] = {"offset": g.offset, "X": g.X, "Z": g.Z, "M": g.M}
+        coeffs[var] = {fits[n].force: fits[n].coefficients
+                       for n in (*STABILITY_NAMES, *CONTROL_NAMES)
+                       if fits[n].series == var}
+        label, unit = VARIABLE_INFO[var]
+        scale, shown = (180.0 / math.pi, "deg") if var in _CONTROL_VARS else (1.0, unit)
+        parts.append(f"{label} ({shown}) at " + ", ".join(
+            f"{v * scale:+g}" for v in data[var]["offset"]) + ".")
+    if figures:
+        for kind, group in (("stability", VARIABLES[:3]), ("control", VARIABLES[3:])):
+            png = f"series_{kind}.png"
+            plot_series(list(group), data, coeffs,
+                        f"{case.name}: {kind} series ({model})").savefig(folder / png,
+                                                                         dpi=110)
+            parts.append(f"![{kind} series and fits]({png})")
 
-        pvals = None
-        if pub is not None:
-            pvals = {**pub.stability, **(pub.control or {})}
-            parts.append(f"## Derivatives\n\nCompared with the {ref_label} values: "
-                         f"`{pub.source}` ({pub.description}). Ratio = this run / {ref_label} "
-                         "(— where that value is 0).")
-        else:
-            parts.append("## Derivatives\n\nNo published set to compare with.")
-        head = ["derivative", "this run", "fit residual (RMS)", "std. error"]
-        if pvals is not None:
-            head += [ref_label, "ratio"]
-        parts.append("Stability derivatives (non-dimensional):\n\n"
-                     + _md_table(head, _derivative_rows(STABILITY_NAMES, dset.stability, fits,
-                                                        pvals)))
-        parts.append("Control derivatives (per rad):\n\n"
-                     + _md_table(head, _derivative_rows(CONTROL_NAMES, dset.control or {}, fits,
-                                                        pvals)))
+    pvals = None
+    if pub is not None:
+        pvals = {**pub.stability, **(pub.control or {})}
+        parts.append(f"## Derivatives\n\nCompared with the {ref_label} values: "
+                     f"`{pub.source}` ({pub.description}). Ratio = this run / {ref_label} "
+                     "(— where that value is 0).")
+    else:
+        parts.append("## Derivatives\n\nNo published set to compare with.")
+    head = ["derivative", "this run", "fit residual (RMS)", "std. error"]
+    if pvals is not None:
+        head += [ref_label, "ratio"]
+    parts.append("Stability derivatives (non-dimensional):\n\n"
+                 + _md_table(head, _derivative_rows(STABILITY_NAMES, dset.stability, fits,
+                                                    pvals)))
+    parts.append("Control derivatives (per rad):\n\n"
+                 + _md_table(head, _derivative_rows(CONTROL_NAMES, dset.control or {}, fits,
+                                                    pvals)))
 
-        pub_analysis = analyze(pub, analysis.settings) if pub is not None else None
-        figs = linear_report.write_figures(analysis, folder) if figures else []
-        parts += [
-            "## Linear analysis",
-            "Eigenvalues:\n\n" + _eigen_section(analysis, pub_analysis, ref_label),
-            *(f"```\n{s}\n```" for s in (
-                linear_report.matrices_section(analysis),
-                linear_report.modes_section(analysis),
-                linear_report.eigenvectors_section(analysis),
-                linear_report.modal_section(analysis),
-                linear_report.controllability_section(analysis),
-                linear_report.designs_section(analysis),
-            )),
-            *(f"![{p.stem}]({p.name})" for p in figs),
-        ]
-        if analysis.notes:
-            parts.append("Notes:\n\n" + "\n".join(f"- {n}" for n in analysis.notes))
+    pub_analysis = analyze(pub, analysis.settings) if pub is not None else None
+    figs = linear_report.write_figures(analysis, folder) if figures else []
+    parts += [
+        "## Linear analysis",
+        "Eigenvalues:\n\n" + _eigen_section(analysis, pub_analysis, ref_label),
+        *(f"```\n{s}\n```" for s in (
+            linear_report.matrices_section(analysis),
+            linear_report.modes_section(analysis),
+            linear_report.eigenvectors_section(analysis),
+            linear_report.modal_section(analysis),
+            linear_report.controllability_section(analysis),
+            linear_report.designs_section(analysis),
+        )),
+        *(f"![{p.stem}]({p.name})" for p in figs),
+    ]
+    if analysis.notes:
+        parts.append("Notes:\n\n" + "\n".join(f"- {n}" for n in analysis.notes))
     path = folder / "report.md"
     path.write_text("\n\n".join(parts) + "\n")
     return path

@@ -12,7 +12,6 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-import h5py
 import numpy as np
 
 from flapcfd.case import Reference
@@ -22,7 +21,6 @@ from derivs.problem import (
     CONTROL_NAMES,
     FORCES,
     STABILITY_NAMES,
-    VARIABLE_INFO,
     VARIABLES,
     EvalPoint,
     derivative_name,
@@ -54,34 +52,6 @@ class Series:
     def derivatives(self) -> dict[str, float]:
         """The slopes at equilibrium by derivative name (``Xu``, ``Ma1`` ...)."""
         return {derivative_name(f, self.variable): self.fits[f].derivative for f in FORCES}
-
-    def write_h5(self, group: h5py.Group) -> None:
-        """Write into ``group`` (``series/<variable>/`` of a results file)."""
-        label, unit = VARIABLE_INFO[self.variable]
-        group.attrs["variable"] = self.variable
-        group.attrs["label"] = label
-        group.attrs["units"] = unit
-        group.attrs["fit_order"] = self.fits["X"].order
-        group.create_dataset("offset", data=self.offsets).attrs["units"] = unit
-        for f in FORCES:
-            group.create_dataset(f, data=self.forces[f])
-        group.create_dataset("key", data=list(self.keys), dtype=h5py.string_dtype())
-
-    def write_fits_h5(self, fits: h5py.Group) -> None:
-        """Write one group per derivative into ``fits/`` (``fits/Xu`` ...)."""
-        _, unit = VARIABLE_INFO[self.variable]
-        for f in FORCES:
-            fit = self.fits[f]
-            g = fits.create_group(derivative_name(f, self.variable))
-            g.attrs["series"] = self.variable
-            g.attrs["force"] = f
-            g.attrs["order"] = fit.order
-            g.attrs["derivative"] = fit.derivative
-            g.attrs["residual_rms"] = fit.residual_rms
-            g.attrs["stderr"] = fit.stderr
-            g.attrs["units"] = "1/rad" if unit == "rad" else "1"  # u+, w+, q+ are ratios
-            c = g.create_dataset("coefficients", data=fit.coefficients)
-            c.attrs["doc"] = "a_0 .. a_order of sum a_k x^k, x the offset from equilibrium"
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready: offsets, forces and each fit's derivative, residual, stderr."""

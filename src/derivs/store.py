@@ -19,6 +19,9 @@ taken over with a warning.
 Runs are only reused under the settings that made them: the model's
 :meth:`~derivs.aero.AeroModel.settings` are stored in ``runs/`` and a store
 opened with other settings is refused (:class:`StoreMismatchError`).
+
+The layout of ``runs/`` (and of the rest of the file) is
+:mod:`derivs.resultsfile`'s; the store decides what to write and when.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
+from collections.abc import Mapping
 import os
 import socket
 import time
@@ -40,16 +44,24 @@ from typing import Any
 import h5py
 import numpy as np
 
+from flapcfd.config import ConfigError
 from flapcfd.io.h5 import atomic_h5
-from flapcfd.io.provenance import h5_text, stamp
 from flapcfd.results import RunResult
 
 from derivs.problem import EvalPoint
+from derivs.resultsfile import (
+    FORMAT,
+    open_results,
+    read_run,
+    read_run_attrs,
+    read_run_index,
+    read_runs_header,
+    write_run,
+    write_runs_header,
+)
 
 __all__ = ["RunStore", "RunRecord", "StoreLockedError", "StoreMismatchError", "FORMAT"]
 
-FORMAT = "derivs-results"
-_HISTORIES = ("t", "CV", "CH", "CM", "cycle_CV", "cycle_CH", "cycle_CM")
 
 
 class StoreLockedError(RuntimeError):
@@ -164,32 +176,6 @@ class _Lock:
             self.held = False
 
 
-def _json_default(v: Any) -> Any:
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    raise TypeError(f"cannot store {type(v).__name__} in a run's meta data")
-
-
-def _write_meta(group: h5py.Group, meta: dict[str, Any]) -> None:
-    """Arrays as datasets, dicts as subgroups, everything else as JSON attributes."""
-    for k, v in meta.items():
-        if isinstance(v, dict):
-            _write_meta(group.create_group(k), v)
-        elif isinstance(v, np.ndarray) and v.dtype.kind in "biufc":
-            group.create_dataset(k, data=v)
-        else:
-            group.attrs[k] = json.dumps(v, default=_json_default)
-
-
-def _read_meta(group: h5py.Group) -> dict[str, Any]:
-    out: dict[str, Any] = {k: json.loads(v) for k, v in group.attrs.items()}
-    for k, item in group.items():
-        out[k] = _read_meta(item) if isinstance(item, h5py.Group) else item[()]
-    return out
-
-
 class RunStore:
     """The runs of one results file, opened for writing by one process.
 
@@ -231,11 +217,7 @@ class RunStore:
             if self.path.exists():
                 self._load_index(settings)
             with self.transaction() as f:
-                stamp(f, FORMAT, inputs)
-                runs = f.require_group("runs")
-                runs.attrs["model"] = model_name
-                runs.attrs["description"] = description
-                runs.attrs["settings"] = self._settings_json
+                write_runs_header(f, inputs, model_name, description, self._settings_json)
         except BaseException:
             self._lock.release()
             raise
@@ -243,36 +225,29 @@ class RunStore:
     # -- opening -----------------------------------------------------------
     def _load_index(self, settings: dict[str, Any]) -> None:
         try:
-            f = h5py.File(self.path, "r")
-        except OSError as exc:
-            raise StoreMismatchError(f"{self.path}: not a readable HDF5 file ({exc})") from None
+            f = open_results(self.path)
+        except ConfigError as exc:
+            raise StoreMismatchError(f"{exc}; choose another --out") from None
         with f:
-            kind = h5_text(f.attrs.get("format", ""))
-            if kind != FORMAT:
-                raise StoreMismatchError(
-                    f"{self.path}: not a derivs results file (format {kind!r}); "
-                    "choose another --out")
-            if "runs" not in f:
+            header = read_runs_header(f)
+            if header is None:
                 return
-            runs = f["runs"]
-            old_model = h5_text(runs.attrs.get("model", ""))
-            old = json.loads(h5_text(runs.attrs.get("settings", "{}")))
+            old_model, old = header.model, header.settings
             if old_model != self.model_name or old != json.loads(self._settings_json):
                 diff = sorted(k for k in set(old) | set(settings) if old.get(k) != settings.get(k))
                 raise StoreMismatchError(
                     f"{self.path}: holds runs of aerodynamic model {old_model!r} made with "
                     f"other settings (differing: {', '.join(diff) or 'model'}); they cannot be "
                     "reused. Choose another --out or remove the file.")
-            for key, g in runs.items():
-                self._records[key] = self._record(key, g)
+            for key, attrs in read_run_index(f).items():
+                self._records[key] = self._record(key, attrs)
 
-    def _record(self, key: str, g: h5py.Group) -> RunRecord:
-        a = g.attrs
-        ckpt = h5_text(a["checkpoint"]) if "checkpoint" in a else None
+    def _record(self, key: str, a: Mapping[str, Any]) -> RunRecord:
+        ckpt = a.get("checkpoint")
         return RunRecord(
             key=key, point=EvalPoint.from_dict(a), X=float(a["X"]), Z=float(a["Z"]),
             M=float(a["M"]), periodic=bool(a["periodic"]), index=int(a["index"]),
-            session=h5_text(a["session"]), wall_s=float(a["wall_s"]),
+            session=str(a["session"]), wall_s=float(a["wall_s"]),
             checkpoint=None if ckpt is None else str((self.path.parent / ckpt).resolve()),
         )
 
@@ -293,26 +268,13 @@ class RunStore:
         key = point.key()
         if key in self._records:
             raise ValueError(f"{self.path}: run {key} is stored already")
+        ckpt = result.meta.get("checkpoint")
         with self.transaction() as f:
-            g = f["runs"].create_group(key)
-            for name, v in point.as_dict().items():
-                g.attrs[name] = v
-            g.attrs["X"], g.attrs["Z"], g.attrs["M"] = result.X, result.Z, result.M
-            g.attrs["periodic"] = bool(result.periodic)
-            g.attrs["model"] = self.model_name
-            g.attrs["index"] = len(self._records)
-            g.attrs["session"] = self.session
-            g.attrs["finished"] = _now()
-            g.attrs["wall_s"] = float(wall_s)
-            ckpt = result.meta.get("checkpoint")
-            if ckpt is not None:
-                g.attrs["checkpoint"] = os.path.relpath(Path(ckpt).resolve(),
-                                                        self.path.parent.resolve())
-            for name in _HISTORIES:
-                g.create_dataset(name, data=np.asarray(getattr(result, name), dtype=float))
-            g["t"].attrs["units"] = "wing-beat cycles"
-            _write_meta(g.create_group("meta"), result.meta)
-            record = self._record(key, g)
+            write_run(f, key, point, result, model=self.model_name, index=len(self._records),
+                      session=self.session, finished=_now(), wall_s=wall_s,
+                      checkpoint=None if ckpt is None else os.path.relpath(
+                          Path(ckpt).resolve(), self.path.parent.resolve()))
+            record = self._record(key, read_run_attrs(f, key))
         self._records[key] = record
         return record
 
@@ -332,8 +294,8 @@ class RunStore:
         key = point.key()
         if key not in self._records:
             return None
-        with h5py.File(self.path, "r") as f:
-            return read_stored_run(f["runs"][key])
+        with open_results(self.path) as f:
+            return read_run(f, key)
 
     def nearest_restart(self, point: EvalPoint) -> str | None:
         """Checkpoint of the finished periodic run nearest to ``point``, if any.
@@ -359,12 +321,3 @@ class RunStore:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def read_stored_run(g: h5py.Group) -> RunResult:
-    """A :class:`RunResult` from a ``runs/<key>`` group."""
-    return RunResult(
-        **{name: g[name][()] for name in _HISTORIES},
-        periodic=bool(g.attrs["periodic"]),
-        meta=_read_meta(g["meta"]),
-    )

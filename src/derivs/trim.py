@@ -14,13 +14,11 @@ iteration limit only decide where along that path it stops.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-import h5py
 import numpy as np
 
 from flapcfd.results import RunResult
@@ -191,37 +189,6 @@ class Equilibrium:
             "evaluations": self.n_evaluations,
             "start_from": self.start_from,
         }
-
-    def write_h5(self, group: h5py.Group) -> None:
-        """Write into ``group`` (``equilibrium/`` of a results file)."""
-        for k in list(group.keys()):
-            del group[k]
-        for name, v in self.point.as_dict().items():
-            group.attrs[name] = v
-        group.attrs["key"] = self.point.key()
-        group.attrs["converged"] = self.converged
-        group.attrs["iterations"] = self.iterations
-        group.attrs["tolerance"] = self.tolerance
-        group.attrs["W_plus"] = self.W_plus
-        group.attrs["method"] = self.method
-        group.attrs["start_from"] = self.start_from
-        group.attrs["request"] = json.dumps(self.request)
-        r = group.create_dataset("residual", data=self.residual)
-        r.attrs["names"] = list(CONDITIONS)
-        j = group.create_dataset("jacobian", data=self.jacobian)
-        j.attrs["rows"] = list(CONDITIONS)
-        j.attrs["columns"] = list(UNKNOWNS)
-        j.attrs["units"] = "1/rad"
-        h = group.create_group("history")
-        h.create_dataset("iteration", data=[e.iteration for e in self.history])
-        h.create_dataset("role", data=[e.role for e in self.history], dtype=h5py.string_dtype())
-        h.create_dataset("key", data=[e.point.key() for e in self.history],
-                         dtype=h5py.string_dtype())
-        inputs = h.create_dataset("inputs", data=np.array([e.point.as_array()
-                                                          for e in self.history]))
-        inputs.attrs["columns"] = list(self.point.as_dict())
-        res = h.create_dataset("residual", data=np.array([e.residual for e in self.history]))
-        res.attrs["columns"] = list(CONDITIONS)
 
 
 def trim(evaluate: Evaluator, start: EvalPoint, W_plus: float, settings: TrimSettings,

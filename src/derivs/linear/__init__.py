@@ -18,9 +18,9 @@ this package computes
   (:class:`Response`).
 
 :func:`analyze` does all of it and returns a :class:`LinearAnalysis`, which
-writes itself to JSON and HDF5 (``docs/hdf5-schema.md``).  The functions are
-pure: no files are touched except by the ``write_h5`` methods and
-:func:`write_results`.
+writes itself to JSON.  The functions are pure: no files are touched here;
+the HDF5 form (the ``linear/`` group, ``docs/hdf5-schema.md``) is
+:mod:`derivs.resultsfile`'s.
 
 Sign convention of gains: the controls are c = K x (not −K x), as in the
 paper's ΔΦ = k1 δw⁺ and Δφ̄ = k2 δu⁺ + k3 δq⁺ + k4 δθ; the closed loop is
@@ -41,8 +41,6 @@ Modules, each importing only those above it in this list:
   :class:`DesignError`, :func:`place`, :func:`decoupled_design`,
   :func:`placement_design`, :func:`lqr_design`;
 - :mod:`~derivs.linear.response`: :class:`Response`, :func:`response`;
-- :mod:`~derivs.linear.files`: the HDF5 format (the ``linear/`` group,
-  :func:`write_results`, :func:`stored_settings`);
 - :mod:`~derivs.linear.analysis`: :class:`LinearAnalysis`, :func:`analyze`.
 
 The names listed are re-exported here: ``from derivs.linear import ...``
@@ -62,7 +60,6 @@ from derivs.linear.design import (
     place,
     placement_design,
 )
-from derivs.linear.files import stored_settings, write_results
 from derivs.linear.modal import ModalDecomposition, modal_authority, modal_decomposition
 from derivs.linear.model import LinearModel, system_matrices
 from derivs.linear.modes import Mode, eigen_modes
@@ -91,6 +88,4 @@ __all__ = [
     "lqr_design",
     "response",
     "analyze",
-    "write_results",
-    "stored_settings",
 ]

@@ -1,6 +1,8 @@
 """The whole linear analysis of one derivative set: :func:`analyze` does
 everything SPEC §10 asks for and returns a :class:`LinearAnalysis`, which
-writes itself to JSON and HDF5 (the format is in :mod:`derivs.linear.files`).
+writes itself to JSON; its HDF5 form, the ``linear/`` group of a results file,
+is :mod:`derivs.resultsfile`'s (:func:`~derivs.resultsfile.write_linear`,
+:func:`~derivs.resultsfile.read_linear`).
 """
 
 from __future__ import annotations
@@ -9,11 +11,9 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
-import h5py
 import numpy as np
 
 from derivs.derivset import DerivativeSet
-from derivs.linear import files
 from derivs.linear.controllability import Controllability, controllability
 from derivs.linear.design import (
     DECOUPLED_PAIRS,
@@ -130,15 +130,6 @@ class LinearAnalysis:
     def to_json(self, indent: int | None = 2) -> str:
         """:meth:`summary` as JSON text (strict JSON: no NaN or infinity)."""
         return json.dumps(self.summary(), indent=indent, allow_nan=False)
-
-    def write_h5(self, group: h5py.Group) -> None:
-        """Write into ``group`` (the ``linear/`` group of a results file)."""
-        files.write_analysis(group, self)
-
-    @classmethod
-    def read_h5(cls, group: h5py.Group) -> "LinearAnalysis":
-        """Read what :meth:`write_h5` wrote."""
-        return cls(**files.read_analysis_fields(group))
 
 
 def analyze(dset: DerivativeSet, settings: AnalysisSettings | None = None) -> LinearAnalysis:

@@ -1,5 +1,6 @@
-"""HDF5 helpers shared by every file format of the project: the atomic
-whole-file write (:func:`atomic_h5`)."""
+"""HDF5 helpers shared by every file format of the project: opening a file
+of one format (:func:`open_h5`) and the atomic whole-file write
+(:func:`atomic_h5`)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,43 @@ from pathlib import Path
 
 import h5py
 
-__all__ = ["atomic_h5"]
+from flapcfd.config import ConfigError
+from flapcfd.io.provenance import h5_text
+
+__all__ = ["atomic_h5", "open_h5"]
+
+
+def open_h5(path: str | Path, format: str | None, mode: str = "r", *,
+            what: str | None = None) -> h5py.File:
+    """Open an HDF5 file of one format (its root attribute ``format``).
+
+    ``mode`` is h5py's; a file opened with ``"r"`` or ``"r+"`` must exist,
+    one opened with ``"a"`` is created when missing (and then not checked),
+    ``"w"`` creates or truncates it.  ``format`` ``None`` skips the check.
+    ``what`` names the kind of file in the messages (default
+    ``"<format> file"``).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file: it is missing, not a readable HDF5 file, or of
+        another format.
+    """
+    path = Path(path)
+    what = what or f"{format} file"
+    exists = path.is_file()
+    if mode in ("r", "r+") and not exists:
+        raise ConfigError(f"{path}: {what} not found")
+    try:
+        f = h5py.File(path, mode)
+    except OSError as exc:
+        raise ConfigError(f"{path}: not a readable HDF5 file ({exc})") from None
+    if format is not None and exists and mode != "w":
+        kind = h5_text(f.attrs.get("format", ""))
+        if kind != format:
+            f.close()
+            raise ConfigError(f"{path}: not a {what} (format = {kind!r})")
+    return f
 
 
 @contextlib.contextmanager

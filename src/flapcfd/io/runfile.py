@@ -23,9 +23,8 @@ from typing import Any
 import h5py
 import numpy as np
 
-from flapcfd.config import ConfigError
 from flapcfd.io.provenance import h5_text, stamp
-from flapcfd.io.h5 import atomic_h5
+from flapcfd.io.h5 import atomic_h5, open_h5
 from flapcfd.results import RunResult, cycle_means, periodic_change
 
 __all__ = [
@@ -200,23 +199,13 @@ def write_run(path: str | Path, rec: RunRecord) -> None:
 
 
 def _open_run(path: str | Path) -> h5py.File:
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: run file not found")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise ConfigError(f"{path}: not a readable HDF5 file ({exc})") from None
-    kind = h5_text(f.attrs.get("format", ""))
-    if kind != RUN_FORMAT:
-        f.close()
-        raise ConfigError(f"{path}: not a flapcfd run file (format = {kind!r})")
-    return f
+    return open_h5(path, RUN_FORMAT, what="flapcfd run file")
 
 
 def read_record(path: str | Path, with_state: bool = True) -> RunRecord:
     """Read a run file back (the solver state too unless ``with_state`` is
-    false).  A file that is not a run file is a :class:`ConfigError`."""
+    false).  A file that is not a run file is a
+    :class:`~flapcfd.config.ConfigError`."""
     with _open_run(path) as f:
         a = f.attrs
         state = None

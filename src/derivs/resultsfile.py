@@ -1,0 +1,799 @@
+"""The derivs results file (HDF5, ``format = "derivs-results"``): its one owner.
+
+Every group of the file is written and read here, and nowhere else
+(``docs/hdf5-schema.md``, "Derivs results files"):
+
+- the root: provenance (:func:`flapcfd.io.provenance.stamp`) and the
+  pipeline's attributes (:func:`read_root`);
+- ``runs/``: the run store's evaluations (:func:`write_runs_header`,
+  :func:`write_run`, :func:`read_runs_header`, :func:`read_run_index`,
+  :func:`read_run_attrs`, :func:`read_run`, :func:`run_keys`); the locking
+  and the atomic transactions stay :class:`derivs.store.RunStore`'s;
+- ``equilibrium/`` (:func:`write_equilibrium`, :func:`read_equilibrium`);
+- ``series/`` and ``fits/`` (:func:`write_series`, :func:`read_series`,
+  :func:`read_fits`);
+- ``derivatives/`` (:func:`write_derivatives`, :func:`read_derivatives`,
+  :func:`read_derivative_set_h5`, :func:`load_derivative_set`);
+- ``linear/`` (:func:`write_linear`, :func:`read_linear`,
+  :func:`stored_settings`);
+- whole files: :func:`open_results`, :func:`write_results` (``derivs
+  analyze``), :func:`write_pipeline` (the pipeline's last write).
+
+Writers take an open, writable file (inside
+:meth:`derivs.store.RunStore.transaction` for the pipeline); readers take an
+open file from :func:`open_results` and return the project's objects or
+small records, never HDF5 objects.  The domain modules (:mod:`derivs.trim`,
+:mod:`derivs.series`, :mod:`derivs.derivset`, :mod:`derivs.linear`) know
+nothing of HDF5.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import h5py
+import numpy as np
+
+from flapcfd.config import ConfigError, read_toml
+from flapcfd.io.h5 import open_h5
+from flapcfd.io.provenance import h5_text, read_stamp, stamp
+from flapcfd.results import RunResult
+
+from derivs import __version__
+from derivs.derivset import (
+    CONTROL_NAMES,
+    INSECT_NAMES,
+    STABILITY_NAMES,
+    DerivativeSet,
+    derivative_set_from_text,
+)
+from derivs.linear.analysis import LinearAnalysis
+from derivs.linear.controllability import Controllability
+from derivs.linear.design import Design
+from derivs.linear.modal import ModalDecomposition
+from derivs.linear.model import LinearModel
+from derivs.linear.modes import Mode
+from derivs.linear.response import Response
+from derivs.linear.settings import AnalysisSettings
+from derivs.problem import CONTROLS, FORCES, STATES, VARIABLE_INFO, EvalPoint, derivative_name
+from derivs.trim import CONDITIONS, UNKNOWNS, Equilibrium
+
+if TYPE_CHECKING:  # the pipeline and the series write through this module
+    from derivs.pipeline import PipelineResult
+    from derivs.series import Series
+
+__all__ = [
+    "FORMAT",
+    "open_results",
+    "is_hdf5",
+    "read_root",
+    "GROUPS",
+    "holds",
+    "finished",
+    "RunsHeader",
+    "write_runs_header",
+    "read_runs_header",
+    "write_run",
+    "read_run",
+    "read_run_attrs",
+    "read_run_index",
+    "run_keys",
+    "StoredEquilibrium",
+    "write_equilibrium",
+    "read_equilibrium",
+    "StoredSeries",
+    "StoredFit",
+    "write_series",
+    "read_series",
+    "read_fits",
+    "write_derivatives",
+    "read_derivatives",
+    "read_derivative_set_h5",
+    "load_derivative_set",
+    "write_linear",
+    "read_linear",
+    "stored_settings",
+    "write_results",
+    "write_pipeline",
+]
+
+FORMAT = "derivs-results"
+_WHAT = "derivs results file"
+#: Datasets of ``runs/<key>/``.
+_HISTORIES = ("t", "CV", "CH", "CM", "cycle_CV", "cycle_CH", "cycle_CM")
+#: The groups the pipeline's last write replaces.
+_OUTCOME = ("equilibrium", "series", "fits", "derivatives", "linear")
+
+
+# ---------------------------------------------------------------------------
+# the file
+
+
+def open_results(path: str | Path, mode: str = "r", *, strict: bool = True) -> h5py.File:
+    """Open a results file (a context manager, like ``h5py.File``).
+
+    With ``strict`` (the default) an existing file must have ``format =
+    "derivs-results"``; ``strict=False`` opens any HDF5 file (a derivative
+    set written by other means).  Errors are
+    :class:`~flapcfd.config.ConfigError` naming the file.
+    """
+    return open_h5(path, FORMAT if strict else None, mode, what=_WHAT)
+
+
+def is_hdf5(path: str | Path) -> bool:
+    """Whether ``path`` is an existing HDF5 file (by its signature, not its name)."""
+    return Path(path).is_file() and h5py.is_hdf5(path)
+
+
+def read_root(f: h5py.File) -> dict[str, str]:
+    """The root's attributes as text (provenance, ``derivs_version``,
+    ``case_name``, ``case_source``, ``aero_model``) and the input texts as
+    ``input/<name>`` (:func:`flapcfd.io.provenance.read_stamp`)."""
+    return read_stamp(f)
+
+
+#: The groups of a results file, in the order the schema documents them.
+GROUPS = ("derivatives", "linear", "runs", "equilibrium", "series", "fits")
+
+
+def holds(f: h5py.File, group: str) -> bool:
+    """Whether the file holds ``group`` (one of :data:`GROUPS`)."""
+    if group not in GROUPS:
+        raise ValueError(f"{group!r} is not a group of a results file ({', '.join(GROUPS)})")
+    return group in f
+
+
+def finished(f: h5py.File) -> bool:
+    """Whether the file holds a linear analysis (``derivs analyze`` or a
+    pipeline that ran to the end wrote it)."""
+    return "linear" in f
+
+
+def _value(v: Any) -> Any:
+    """An attribute value as a Python value (text decoded, numpy scalars
+    unwrapped, string arrays as lists)."""
+    if isinstance(v, bytes):
+        return v.decode()
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray) and v.dtype.kind in "OSU":
+        return [h5_text(s) for s in v]
+    return v
+
+
+def _attrs(obj: h5py.HLObject) -> dict[str, Any]:
+    return {k: _value(v) for k, v in obj.attrs.items()}
+
+
+def _strs(items: Iterable[str]) -> np.ndarray:
+    """A string array for an HDF5 attribute or dataset (also when empty)."""
+    return np.array(list(items), dtype=h5py.string_dtype())
+
+
+def _replace_group(f: h5py.File, name: str) -> h5py.Group:
+    if name in f:
+        del f[name]
+    return f.create_group(name)
+
+
+# ---------------------------------------------------------------------------
+# runs/
+
+
+@dataclass(frozen=True)
+class RunsHeader:
+    """The attributes of ``runs/`` and how many runs it holds."""
+
+    model: str
+    settings: dict[str, Any]
+    description: str
+    count: int
+
+
+def write_runs_header(f: h5py.File, inputs: Mapping[str, str], model: str, description: str,
+                      settings_json: str) -> None:
+    """Stamp the file as a results file (provenance, ``inputs`` under
+    ``/input``) and set the attributes of ``runs/`` (created when missing)."""
+    stamp(f, FORMAT, dict(inputs))
+    runs = f.require_group("runs")
+    runs.attrs["model"] = model
+    runs.attrs["description"] = description
+    runs.attrs["settings"] = settings_json
+
+
+def read_runs_header(f: h5py.File) -> RunsHeader | None:
+    """``runs/``'s model, settings and description, ``None`` without ``runs/``."""
+    if "runs" not in f:
+        return None
+    runs = f["runs"]
+    return RunsHeader(
+        model=h5_text(runs.attrs.get("model", "")),
+        settings=json.loads(h5_text(runs.attrs.get("settings", "{}"))),
+        description=h5_text(runs.attrs.get("description", "")),
+        count=len(runs),
+    )
+
+
+def _json_default(v: Any) -> Any:
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    raise TypeError(f"cannot store {type(v).__name__} in a run's meta data")
+
+
+def _write_meta(group: h5py.Group, meta: Mapping[str, Any]) -> None:
+    """Arrays as datasets, dicts as subgroups, everything else as JSON attributes."""
+    for k, v in meta.items():
+        if isinstance(v, dict):
+            _write_meta(group.create_group(k), v)
+        elif isinstance(v, np.ndarray) and v.dtype.kind in "biufc":
+            group.create_dataset(k, data=v)
+        else:
+            group.attrs[k] = json.dumps(v, default=_json_default)
+
+
+def _read_meta(group: h5py.Group) -> dict[str, Any]:
+    out: dict[str, Any] = {k: json.loads(v) for k, v in group.attrs.items()}
+    for k, item in group.items():
+        out[k] = _read_meta(item) if isinstance(item, h5py.Group) else item[()]
+    return out
+
+
+def write_run(f: h5py.File, key: str, point: EvalPoint, result: RunResult, *, model: str,
+              index: int, session: str, finished: str, wall_s: float,
+              checkpoint: str | None) -> None:
+    """Write ``runs/<key>/``: the inputs and the store's bookkeeping as
+    attributes, the histories and cycle means as datasets, ``result.meta``
+    in ``meta/`` (``checkpoint``: the relative path, or ``None``)."""
+    g = f["runs"].create_group(key)
+    for name, v in point.as_dict().items():
+        g.attrs[name] = v
+    g.attrs["X"], g.attrs["Z"], g.attrs["M"] = result.X, result.Z, result.M
+    g.attrs["periodic"] = bool(result.periodic)
+    g.attrs["model"] = model
+    g.attrs["index"] = index
+    g.attrs["session"] = session
+    g.attrs["finished"] = finished
+    g.attrs["wall_s"] = float(wall_s)
+    if checkpoint is not None:
+        g.attrs["checkpoint"] = checkpoint
+    for name in _HISTORIES:
+        g.create_dataset(name, data=np.asarray(getattr(result, name), dtype=float))
+    g["t"].attrs["units"] = "wing-beat cycles"
+    _write_meta(g.create_group("meta"), result.meta)
+
+
+def run_keys(f: h5py.File) -> list[str]:
+    """The keys of the stored runs (none without ``runs/``)."""
+    return list(f["runs"]) if "runs" in f else []
+
+
+def read_run_attrs(f: h5py.File, key: str) -> dict[str, Any]:
+    """The attributes of ``runs/<key>/`` (inputs, X, Z, M, periodic, model,
+    index, session, finished, wall_s, checkpoint when present)."""
+    return _attrs(f["runs"][key])
+
+
+def read_run_index(f: h5py.File) -> dict[str, dict[str, Any]]:
+    """:func:`read_run_attrs` of every stored run, by key."""
+    return {key: _attrs(g) for key, g in f["runs"].items()} if "runs" in f else {}
+
+
+def read_run(f: h5py.File, key: str) -> RunResult:
+    """The :class:`RunResult` stored as ``runs/<key>/`` (KeyError if none)."""
+    g = f["runs"][key]
+    return RunResult(
+        **{name: g[name][()] for name in _HISTORIES},
+        periodic=bool(g.attrs["periodic"]),
+        meta=_read_meta(g["meta"]),
+    )
+
+
+# ---------------------------------------------------------------------------
+# equilibrium/
+
+
+@dataclass(frozen=True)
+class StoredEquilibrium:
+    """What ``equilibrium/`` holds.
+
+    ``attrs`` has every attribute of the group as Python values; the fields
+    name the ones readers use.  ``start_from`` and ``request`` are ``None``
+    in files written before trims recorded them.  ``iteration`` ... ``history_residual``
+    are the columns of ``equilibrium/history/``.
+    """
+
+    attrs: dict[str, Any]
+    point: EvalPoint
+    key: str
+    converged: bool
+    iterations: int
+    tolerance: float
+    W_plus: float
+    method: str
+    start_from: str | None
+    request: dict[str, Any] | None
+    residual: np.ndarray
+    jacobian: np.ndarray
+    iteration: np.ndarray
+    role: list[str]
+    keys: list[str]
+    inputs: np.ndarray
+    input_columns: list[str]
+    history_residual: np.ndarray
+
+    def start(self) -> EvalPoint:
+        """The first evaluation of the trim (its start)."""
+        return EvalPoint.from_dict(dict(zip(self.input_columns, self.inputs[0])))
+
+
+def write_equilibrium(f: h5py.File, eq: Equilibrium) -> None:
+    """Write (or replace) ``equilibrium/`` from a finished trim."""
+    group = _replace_group(f, "equilibrium")
+    for name, v in eq.point.as_dict().items():
+        group.attrs[name] = v
+    group.attrs["key"] = eq.point.key()
+    group.attrs["converged"] = eq.converged
+    group.attrs["iterations"] = eq.iterations
+    group.attrs["tolerance"] = eq.tolerance
+    group.attrs["W_plus"] = eq.W_plus
+    group.attrs["method"] = eq.method
+    group.attrs["start_from"] = eq.start_from
+    group.attrs["request"] = json.dumps(eq.request)
+    r = group.create_dataset("residual", data=eq.residual)
+    r.attrs["names"] = list(CONDITIONS)
+    j = group.create_dataset("jacobian", data=eq.jacobian)
+    j.attrs["rows"] = list(CONDITIONS)
+    j.attrs["columns"] = list(UNKNOWNS)
+    j.attrs["units"] = "1/rad"
+    h = group.create_group("history")
+    h.create_dataset("iteration", data=[e.iteration for e in eq.history])
+    h.create_dataset("role", data=[e.role for e in eq.history], dtype=h5py.string_dtype())
+    h.create_dataset("key", data=[e.point.key() for e in eq.history],
+                     dtype=h5py.string_dtype())
+    inputs = h.create_dataset("inputs", data=np.array([e.point.as_array()
+                                                      for e in eq.history]))
+    inputs.attrs["columns"] = list(eq.point.as_dict())
+    res = h.create_dataset("residual", data=np.array([e.residual for e in eq.history]))
+    res.attrs["columns"] = list(CONDITIONS)
+
+
+def read_equilibrium(f: h5py.File) -> StoredEquilibrium | None:
+    """``equilibrium/``, or ``None`` when the file holds no finished trim."""
+    if "equilibrium" not in f:
+        return None
+    g = f["equilibrium"]
+    a = _attrs(g)
+    h = g["history"]
+    return StoredEquilibrium(
+        attrs=a, point=EvalPoint.from_dict(a), key=str(a["key"]),
+        converged=bool(a["converged"]), iterations=int(a["iterations"]),
+        tolerance=float(a["tolerance"]), W_plus=float(a["W_plus"]), method=str(a["method"]),
+        start_from=str(a["start_from"]) if "start_from" in a else None,
+        request=json.loads(a["request"]) if "request" in a else None,
+        residual=g["residual"][()], jacobian=g["jacobian"][()],
+        iteration=h["iteration"][()], role=list(h["role"].asstr()[()]),
+        keys=list(h["key"].asstr()[()]), inputs=h["inputs"][()],
+        input_columns=[h5_text(c) for c in h["inputs"].attrs["columns"]],
+        history_residual=h["residual"][()],
+    )
+
+
+# ---------------------------------------------------------------------------
+# series/ and fits/
+
+
+@dataclass(frozen=True)
+class StoredSeries:
+    """One ``series/<variable>/`` group."""
+
+    variable: str
+    label: str
+    units: str
+    fit_order: int
+    offset: np.ndarray
+    X: np.ndarray
+    Z: np.ndarray
+    M: np.ndarray
+    keys: list[str]
+
+
+@dataclass(frozen=True)
+class StoredFit:
+    """One ``fits/<derivative>/`` group."""
+
+    name: str
+    series: str
+    force: str
+    order: int
+    derivative: float
+    residual_rms: float
+    stderr: float
+    units: str
+    coefficients: np.ndarray
+
+
+def write_series(f: h5py.File, series: Mapping[str, Series]) -> None:
+    """Write (or replace) ``series/<variable>/`` and ``fits/<derivative>/``
+    for every series."""
+    sg, fg = _replace_group(f, "series"), _replace_group(f, "fits")
+    for var, s in series.items():
+        label, unit = VARIABLE_INFO[s.variable]
+        group = sg.create_group(var)
+        group.attrs["variable"] = s.variable
+        group.attrs["label"] = label
+        group.attrs["units"] = unit
+        group.attrs["fit_order"] = s.fits["X"].order
+        group.create_dataset("offset", data=s.offsets).attrs["units"] = unit
+        for force in FORCES:
+            group.create_dataset(force, data=s.forces[force])
+        group.create_dataset("key", data=list(s.keys), dtype=h5py.string_dtype())
+        for force in FORCES:
+            fit = s.fits[force]
+            g = fg.create_group(derivative_name(force, s.variable))
+            g.attrs["series"] = s.variable
+            g.attrs["force"] = force
+            g.attrs["order"] = fit.order
+            g.attrs["derivative"] = fit.derivative
+            g.attrs["residual_rms"] = fit.residual_rms
+            g.attrs["stderr"] = fit.stderr
+            g.attrs["units"] = "1/rad" if unit == "rad" else "1"  # u+, w+, q+ are ratios
+            c = g.create_dataset("coefficients", data=fit.coefficients)
+            c.attrs["doc"] = "a_0 .. a_order of sum a_k x^k, x the offset from equilibrium"
+
+
+def read_series(f: h5py.File) -> dict[str, StoredSeries]:
+    """Every ``series/<variable>/``, by variable, in the file's order."""
+    out = {}
+    for var, g in (f["series"].items() if "series" in f else ()):
+        out[var] = StoredSeries(
+            variable=h5_text(g.attrs["variable"]), label=h5_text(g.attrs["label"]),
+            units=h5_text(g.attrs["units"]), fit_order=int(g.attrs["fit_order"]),
+            offset=g["offset"][()], X=g["X"][()], Z=g["Z"][()], M=g["M"][()],
+            keys=list(g["key"].asstr()[()]),
+        )
+    return out
+
+
+def read_fits(f: h5py.File) -> dict[str, StoredFit]:
+    """Every ``fits/<derivative>/``, by derivative name."""
+    out = {}
+    for name, g in (f["fits"].items() if "fits" in f else ()):
+        a = g.attrs
+        out[name] = StoredFit(
+            name=name, series=h5_text(a["series"]), force=h5_text(a["force"]),
+            order=int(a["order"]), derivative=float(a["derivative"]),
+            residual_rms=float(a["residual_rms"]), stderr=float(a["stderr"]),
+            units=h5_text(a["units"]), coefficients=g["coefficients"][()],
+        )
+    return out
+
+
+# ---------------------------------------------------------------------------
+# derivatives/
+
+
+def write_derivatives(f: h5py.File, dset: DerivativeSet, group: str = "derivatives") -> None:
+    """Write the set into ``derivatives/`` (created when missing).
+
+    Datasets ``stability`` (9,) and, when present, ``control`` (12,), float64,
+    with attributes ``names``, ``units`` and ``doc``; the scaling quantities,
+    ``name``, ``description``, ``source`` (and ``case``) as attributes of the
+    group.
+    """
+    g = f.require_group(group)
+    for key in ("stability", "control"):
+        if key in g:
+            del g[key]
+    ds = g.create_dataset("stability", data=dset.stability_array())
+    ds.attrs["names"] = list(STABILITY_NAMES)
+    ds.attrs["units"] = ["1"] * len(STABILITY_NAMES)
+    ds.attrs["doc"] = "non-dimensional derivatives of X+, Z+, M+ by u+, w+, q+ (SPEC §4)"
+    if dset.control is not None:
+        dc = g.create_dataset("control", data=dset.control_array())
+        dc.attrs["names"] = list(CONTROL_NAMES)
+        dc.attrs["units"] = ["1/rad"] * len(CONTROL_NAMES)
+        dc.attrs["doc"] = "derivatives of X+, Z+, M+ by Phi, alpha1, phi_bar, alpha2 per rad"
+    for k in INSECT_NAMES:
+        g.attrs[k] = float(getattr(dset, k))
+    g.attrs["name"] = dset.name
+    g.attrs["description"] = dset.description
+    g.attrs["source"] = dset.source
+    if dset.case_path:
+        g.attrs["case"] = dset.case_path
+
+
+def read_derivatives(f: h5py.File, group: str = "derivatives",
+                     source: str | None = None) -> DerivativeSet:
+    """The set in ``derivatives/`` (without the input texts); errors, a
+    :class:`~flapcfd.config.ConfigError`, name ``source`` (default
+    ``<file>:/derivatives``)."""
+    g = f[group]
+    where = source or f"{f.filename}:{g.name}"
+
+    def table(key: str, names: tuple[str, ...]) -> dict[str, float] | None:
+        if key not in g:
+            return None
+        ds = g[key]
+        stored = [h5_text(n) for n in ds.attrs.get("names", [])]
+        values = np.asarray(ds[()], dtype=float)
+        if stored != list(names) or values.shape != (len(names),):
+            raise ConfigError(
+                f"{where}/{key}: expected {len(names)} values named {', '.join(names)}"
+            )
+        bad = [n for n, v in zip(names, values) if not np.isfinite(v)]
+        if bad:
+            raise ConfigError(f"{where}/{key}: {', '.join(bad)} not finite")
+        return {n: float(v) for n, v in zip(names, values)}
+
+    stability = table("stability", STABILITY_NAMES)
+    if stability is None:
+        raise ConfigError(f"{where}: no 'stability' dataset")
+    missing = [k for k in INSECT_NAMES if k not in g.attrs]
+    if missing:
+        raise ConfigError(f"{where}: missing attribute(s) {', '.join(missing)}")
+    return DerivativeSet(
+        stability=stability,
+        control=table("control", CONTROL_NAMES),
+        **{k: float(g.attrs[k]) for k in INSECT_NAMES},
+        name=h5_text(g.attrs.get("name", "")),
+        description=h5_text(g.attrs.get("description", "")),
+        source=where,
+        case_path=h5_text(g.attrs.get("case", "")),
+    )
+
+
+def read_derivative_set_h5(path: str | Path, group: str = "derivatives") -> DerivativeSet:
+    """Read the derivative set stored in a results HDF5 file.
+
+    The input text is taken from the file's provenance (``/input/derivatives``)
+    when present.  The ``format`` attribute is not checked: any HDF5 file
+    with a ``derivatives/`` group written in this layout is read.
+    """
+    path = Path(path)
+    with open_results(path, strict=False) as f:
+        if group not in f:
+            raise ConfigError(f"{path}: no '{group}/' group: not a results file with derivatives")
+        dset = read_derivatives(f, group, source=f"{path}:{group}")
+        root = read_root(f)
+    return replace(dset, text=root.get("input/derivatives", ""),
+                   case_text=root.get("input/case", ""))
+
+
+def load_derivative_set(path: str | Path) -> DerivativeSet:
+    """Read a derivative set from a TOML file or a results HDF5 file.
+
+    The kind is recognised from the content (the HDF5 signature), not the
+    file name.  Errors are :class:`~flapcfd.config.ConfigError` naming the
+    file and the key.
+    """
+    path = Path(path)
+    if is_hdf5(path):
+        return read_derivative_set_h5(path)
+    _, text = read_toml(path)
+    return derivative_set_from_text(text, str(path))
+
+
+# ---------------------------------------------------------------------------
+# linear/
+
+
+def _nan(v: float | None) -> float:
+    return math.nan if v is None else v
+
+
+def _none(v: float) -> float | None:
+    return None if math.isnan(v) else float(v)
+
+
+def _ds(group: h5py.Group, name: str, data: np.ndarray, rows, cols, units: str) -> None:
+    ds = group.create_dataset(name, data=data)
+    if rows is not None:
+        ds.attrs["rows"] = list(rows)
+    if cols is not None:
+        ds.attrs["columns"] = list(cols)
+    ds.attrs["units"] = units
+
+
+def write_linear(f: h5py.File, analysis: LinearAnalysis) -> None:
+    """Write ``analysis`` as ``linear/`` (replacing what the group held)."""
+    group = f.require_group("linear")
+    for key in list(group):
+        del group[key]
+    m = analysis.model
+    group.attrs["name"] = analysis.name
+    group.attrs["states"] = list(STATES)
+    group.attrs["controls"] = list(CONTROLS)
+    group.attrs["time_unit"] = "wing beat"
+    group.attrs["wingbeat_frequency_hz"] = m.wingbeat_frequency_hz
+    group.attrs["settings"] = json.dumps(analysis.settings.to_dict())
+    group.attrs["notes"] = _strs(analysis.notes)
+    _ds(group, "A", m.A, rows=STATES, cols=STATES, units="1/wing beat")
+    if m.B is not None:
+        _ds(group, "B", m.B, rows=STATES, cols=CONTROLS, units="1/(rad wing beat)")
+    group["eigenvalues"] = analysis.eigenvalues
+    group["eigenvalues"].attrs["units"] = "1/wing beat"
+    _ds(group, "eigenvectors", analysis.eigenvectors, rows=STATES, cols=None, units="1")
+    g = group.create_group("modes")
+    g["index"] = np.array([mode.index for mode in analysis.modes])
+    g["kind"] = np.array([mode.kind for mode in analysis.modes], dtype=h5py.string_dtype())
+    g["stable"] = np.array([mode.stable for mode in analysis.modes])
+    for key in ("period", "time_to_double", "time_to_half"):
+        g[key] = np.array([_nan(getattr(mode, key)) for mode in analysis.modes])
+        g[key].attrs["units"] = "wing beats"
+        g[key + "_s"] = np.array([_nan(getattr(mode, key + "_s")) for mode in analysis.modes])
+        g[key + "_s"].attrs["units"] = "s"
+    g["reference"] = np.array([mode.reference for mode in analysis.modes])
+    _ds(g, "eigenvector_magnitude", np.column_stack([mode.magnitude for mode in analysis.modes]),
+        rows=STATES, cols=None, units="1 (relative to the reference state)")
+    _ds(g, "eigenvector_phase_deg", np.column_stack([mode.phase_deg for mode in analysis.modes]),
+        rows=STATES, cols=None, units="deg (relative to the reference state)")
+    if analysis.modal is not None:
+        _ds(group, "modal_M", analysis.modal.M, rows=STATES, cols=None, units="1")
+        _ds(group, "modal_A", analysis.modal.A_nn, rows=None, cols=None, units="1/wing beat")
+        if analysis.modal.B_n is not None:
+            _ds(group, "modal_B", analysis.modal.B_n, rows=None, cols=CONTROLS,
+                units="1/(rad wing beat)")
+            _ds(group, "mode_control_authority", analysis.modal.authority, rows=None,
+                cols=CONTROLS, units="1")
+            group["mode_control_authority"].attrs["threshold"] = (
+                analysis.settings.authority_threshold
+            )
+    c = analysis.controllability
+    if c is not None:
+        g = group.create_group("controllability")
+        g["subsets"] = np.array(["+".join(s) for s in c.subsets], dtype=h5py.string_dtype())
+        g["kalman_rank"] = c.kalman_rank
+        g["kalman_sigma_ratio"] = c.kalman_sigma_ratio
+        g["pbh_margin"] = c.pbh_margin
+        g["authority"] = c.authority
+        g["controllable"] = c.controllable
+        g.attrs["rank_rtol"] = c.rank_rtol
+        g.attrs["authority_threshold"] = c.authority_threshold
+    g = group.create_group("designs")
+    g.attrs["order"] = _strs(analysis.designs)
+    for name, d in analysis.designs.items():
+        dg = g.create_group(name)
+        dg.attrs["kind"] = d.kind
+        dg.attrs["controls"] = list(d.controls)
+        dg.attrs["gain_names"] = list(d.gains)
+        dg.attrs["gain_meaning"] = [d.gain_meaning[k] for k in d.gains]
+        dg["gains"] = np.array(list(d.gains.values()), dtype=float)
+        _ds(dg, "K", d.K, rows=CONTROLS, cols=STATES, units="rad per state unit")
+        dg["target_poles"] = d.target_poles.astype(complex)
+        dg["closed_loop_eigenvalues"] = d.closed_loop_eigenvalues
+        dg["subsystem_eigenvalues"] = d.subsystem_eigenvalues.astype(complex)
+    g = group.create_group("responses")
+    g.attrs["order"] = _strs(analysis.responses)
+    for name, r in analysis.responses.items():
+        rg = g.create_group(name)
+        rg["t"] = r.t
+        rg["t"].attrs["units"] = "wing beats"
+        _ds(rg, "x", r.x, rows=None, cols=STATES, units="u+, w+, q+, rad")
+        if r.c is not None:
+            _ds(rg, "c", r.c, rows=None, cols=CONTROLS, units="rad")
+
+
+def read_linear(f: h5py.File) -> LinearAnalysis:
+    """The :class:`~derivs.linear.analysis.LinearAnalysis` that
+    :func:`write_linear` wrote (round-trip exact)."""
+    group = f["linear"]
+    n_hz = float(group.attrs["wingbeat_frequency_hz"])
+    settings = AnalysisSettings.from_dict(json.loads(h5_text(group.attrs["settings"])))
+    model = LinearModel(
+        A=group["A"][()], B=group["B"][()] if "B" in group else None,
+        wingbeat_frequency_hz=n_hz,
+    )
+    g = group["modes"]
+    lam, vec = group["eigenvalues"][()], group["eigenvectors"][()]
+    modes = tuple(
+        Mode(
+            index=int(g["index"][i]), eigenvalue=complex(lam[i]), kind=h5_text(g["kind"][i]),
+            stable=bool(g["stable"][i]), period=_none(g["period"][i]),
+            time_to_double=_none(g["time_to_double"][i]),
+            time_to_half=_none(g["time_to_half"][i]), wingbeat_frequency_hz=n_hz,
+            eigenvector=vec[:, i], reference=int(g["reference"][i]),
+        )
+        for i in range(lam.size)
+    )
+    modal = None
+    if "modal_M" in group:
+        has_b = "modal_B" in group
+        authority = group["mode_control_authority"][()] if has_b else None
+        modal = ModalDecomposition(
+            M=group["modal_M"][()], A_nn=group["modal_A"][()],
+            B_n=group["modal_B"][()] if has_b else None, authority=authority,
+            moves=None if authority is None else authority >= settings.authority_threshold,
+        )
+    ctrl = None
+    if "controllability" in group:
+        g = group["controllability"]
+        ctrl = Controllability(
+            subsets=tuple(tuple(h5_text(s).split("+")) for s in g["subsets"][()]),
+            kalman_rank=g["kalman_rank"][()], kalman_sigma_ratio=g["kalman_sigma_ratio"][()],
+            pbh_margin=g["pbh_margin"][()], authority=g["authority"][()],
+            rank_rtol=float(g.attrs["rank_rtol"]),
+            authority_threshold=float(g.attrs["authority_threshold"]),
+        )
+    designs = {}
+    g = group["designs"]
+    for name in (h5_text(s) for s in g.attrs["order"]):
+        dg = g[name]
+        names = [h5_text(s) for s in dg.attrs["gain_names"]]
+        designs[name] = Design(
+            name=name, kind=h5_text(dg.attrs["kind"]),
+            controls=tuple(h5_text(s) for s in dg.attrs["controls"]), K=dg["K"][()],
+            gains={k: float(v) for k, v in zip(names, dg["gains"][()])},
+            gain_meaning=dict(zip(names, (h5_text(s) for s in dg.attrs["gain_meaning"]))),
+            target_poles=dg["target_poles"][()],
+            closed_loop_eigenvalues=dg["closed_loop_eigenvalues"][()],
+            subsystem_eigenvalues=dg["subsystem_eigenvalues"][()],
+        )
+    responses = {}
+    g = group["responses"]
+    for name in (h5_text(s) for s in g.attrs["order"]):
+        rg = g[name]
+        responses[name] = Response(
+            name=name, t=rg["t"][()], x=rg["x"][()], c=rg["c"][()] if "c" in rg else None
+        )
+    return LinearAnalysis(
+        name=h5_text(group.attrs["name"]), settings=settings, model=model,
+        modes=modes, modal=modal, controllability=ctrl, designs=designs,
+        responses=responses, notes=tuple(h5_text(s) for s in group.attrs["notes"]),
+    )
+
+
+def stored_settings(path: str | Path) -> AnalysisSettings | None:
+    """The settings an earlier analysis stored in a results file
+    (``linear/`` attribute ``settings``), so that re-analysing the file
+    repeats it; ``None`` for a file that is not HDF5 or holds none."""
+    if not is_hdf5(path):
+        return None
+    with open_results(path, strict=False) as f:
+        if "linear" not in f or "settings" not in f["linear"].attrs:
+            return None
+        return AnalysisSettings.from_dict(json.loads(h5_text(f["linear"].attrs["settings"])))
+
+
+# ---------------------------------------------------------------------------
+# whole files
+
+
+def write_results(path: str | Path, dset: DerivativeSet, analysis: LinearAnalysis) -> None:
+    """A results HDF5 file with provenance, ``derivatives/`` and ``linear/``
+    (``derivs analyze --out``).
+
+    The file is created (or replaced).  Its root attributes are those of
+    :func:`flapcfd.io.provenance.stamp` with ``format = "derivs-results"``
+    and ``derivs_version``; the derivative set's input text (and that of a
+    referenced case) is in ``/input``.
+    """
+    with open_results(path, "w") as f:
+        stamp(f, FORMAT, dset.inputs())
+        f.attrs["derivs_version"] = __version__
+        write_derivatives(f, dset)
+        write_linear(f, analysis)
+
+
+def write_pipeline(f: h5py.File, result: PipelineResult) -> None:
+    """The pipeline's last write: the root attributes ``derivs_version``,
+    ``case_name``, ``case_source``, ``aero_model`` and ``equilibrium/``,
+    ``series/``, ``fits/``, ``derivatives/``, ``linear/`` (replacing earlier
+    ones) into an open, writable results file."""
+    for name in _OUTCOME:
+        if name in f:
+            del f[name]
+    f.attrs["derivs_version"] = __version__
+    f.attrs["case_name"] = result.case_name
+    f.attrs["case_source"] = result.case_source
+    f.attrs["aero_model"] = result.model_name
+    write_equilibrium(f, result.equilibrium)
+    write_series(f, result.series)
+    write_derivatives(f, result.derivatives)
+    write_linear(f, result.analysis)
