@@ -60,7 +60,7 @@ from derivs.resultsfile import (
     write_runs_header,
 )
 
-__all__ = ["RunStore", "RunRecord", "StoreLockedError", "StoreMismatchError", "FORMAT"]
+__all__ = ["RunStore", "StoredRun", "StoreLockedError", "StoreMismatchError", "FORMAT"]
 
 
 
@@ -73,7 +73,7 @@ class StoreMismatchError(RuntimeError):
 
 
 @dataclass(frozen=True)
-class RunRecord:
+class StoredRun:
     """What the store knows of a finished run without reading its histories."""
 
     key: str
@@ -213,7 +213,7 @@ class RunStore:
             self.session = f"{_now()} pid {os.getpid()} {uuid.uuid4().hex[:8]}"
             self.model_name = model_name
             self._settings_json = json.dumps(settings, sort_keys=True)
-            self._records: dict[str, RunRecord] = {}
+            self._records: dict[str, StoredRun] = {}
             if self.path.exists():
                 self._load_index(settings)
             with self.transaction() as f:
@@ -242,9 +242,9 @@ class RunStore:
             for key, attrs in read_run_index(f).items():
                 self._records[key] = self._record(key, attrs)
 
-    def _record(self, key: str, a: Mapping[str, Any]) -> RunRecord:
+    def _record(self, key: str, a: Mapping[str, Any]) -> StoredRun:
         ckpt = a.get("checkpoint")
-        return RunRecord(
+        return StoredRun(
             key=key, point=EvalPoint.from_dict(a), X=float(a["X"]), Z=float(a["Z"]),
             M=float(a["M"]), periodic=bool(a["periodic"]), index=int(a["index"]),
             session=str(a["session"]), wall_s=float(a["wall_s"]),
@@ -263,7 +263,7 @@ class RunStore:
         with atomic_h5(self.path, update=True) as f:
             yield f
 
-    def save(self, point: EvalPoint, result: RunResult, wall_s: float) -> RunRecord:
+    def save(self, point: EvalPoint, result: RunResult, wall_s: float) -> StoredRun:
         """Store a finished evaluation (immediately, crash-safe) and return its record."""
         key = point.key()
         if key in self._records:
@@ -285,7 +285,7 @@ class RunStore:
     def __len__(self) -> int:
         return len(self._records)
 
-    def records(self) -> list[RunRecord]:
+    def records(self) -> list[StoredRun]:
         """Every stored run, in the order they finished."""
         return sorted(self._records.values(), key=lambda r: r.index)
 
