@@ -143,3 +143,26 @@ def test_the_checker_sees_a_floor_broken(tmp_path, monkeypatch):
     monkeypatch.setattr(__import__(__name__), "SRC", tmp_path)
     with pytest.raises(AssertionError, match="flapcfd.wing.loads imports flapcfd.solver.flow"):
         test_each_part_imports_only_the_floors_below()
+
+
+def test_no_file_points_outside_the_repository():
+    """The repository stands on its own: no file names a document outside it
+    (the method is docs/method.md).  Files: what git tracks or would track."""
+    import subprocess
+
+    root = SRC.parent
+    try:
+        listed = subprocess.run(["git", "-C", str(root), "ls-files", "-co", "--exclude-standard"],
+                                capture_output=True, text=True, check=True).stdout.split()
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip("not a git checkout")
+    outside = ("../shared", "shared/SPEC", "SPEC.md", "SPEC §")
+    bad = []
+    for rel in listed:
+        path = root / rel
+        if path.name == "test_architecture.py" or path.suffix in (".png", ".h5") \
+                or not path.is_file():
+            continue
+        text = path.read_text(errors="replace")
+        bad += [f"{rel}: {s}" for s in outside if s in text]
+    assert not bad, "\n".join(bad)

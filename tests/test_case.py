@@ -1,4 +1,4 @@
-"""Case files: the SPEC §2 reference quantities and clear errors."""
+"""Case files: the docs/method.md §2 reference quantities and clear errors."""
 
 import pytest
 

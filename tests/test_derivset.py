@@ -25,7 +25,7 @@ from derivs.problem import CONTROL_NAMES, STABILITY_NAMES
 from flapcfd.config import ConfigError
 from flapcfd.io.provenance import stamp
 
-# SPEC §9, in the order of STABILITY_NAMES and CONTROL_NAMES.
+# docs/method.md §9, in the order of STABILITY_NAMES and CONTROL_NAMES.
 PUBLISHED_STABILITY = [-1.28, -0.04, 2.32, 0.01, -1.26, 0.05, -0.28, 0.0, -0.03]
 PUBLISHED_CONTROL = [0, -2.06, 0.03, 0.04, -2.91, 0.03, -0.19, 0, -3.58, -3.08, 0.01, 0.53]
 
@@ -71,7 +71,7 @@ def test_case_reference_gives_the_case_scaling(tmp_path, repo_root, text):
     # relative to the derivative file, not to the working directory
     path.write_text(ref_text.replace('"hoverfly.toml"', '"../hoverfly.toml"'))
     d = load_derivative_set(path)
-    # SPEC §2 reference values, to their printed digits
+    # docs/method.md §2 reference values, to their printed digits
     assert d.m_plus == pytest.approx(64.24, abs=5e-3)
     assert d.Iy_plus == pytest.approx(11.65, abs=5e-3)
     assert d.g_plus == pytest.approx(0.0227, abs=5e-5)

@@ -1,4 +1,4 @@
-"""Wing geometry: planform moments (SPEC §5), the section, clear errors."""
+"""Wing geometry: planform moments (docs/method.md §5), the section, clear errors."""
 
 import numpy as np
 import pytest

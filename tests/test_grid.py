@@ -1,4 +1,4 @@
-"""O-H grid (SPEC §6): levels, topology, sheet and wall, closure, volumes,
+"""O-H grid (docs/method.md §6): levels, topology, sheet and wall, closure, volumes,
 orthogonality, files and the ``flapcfd grid`` command."""
 
 import h5py

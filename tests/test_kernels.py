@@ -111,7 +111,7 @@ def _side_arrays(na, nb, code):
 
 
 def test_cut_ghosts_take_the_mirrored_cells_never_a_wall_value():
-    """SPEC §12: beyond root and tip the i = 0 ghosts are the cells across the
+    """docs/method.md §12: beyond root and tip the i = 0 ghosts are the cells across the
     sheet, j -> nj-1-j (node index NJ-2-j), for both ghost layers."""
     rng = np.random.default_rng(4)
     ni, nj, nk = 4, 10, 3

@@ -1,4 +1,4 @@
-"""Kinematics (SPEC §3, §4, §7): flapping and flip identities, controls,
+"""Kinematics (docs/method.md §3, §4, §7): flapping and flip identities, controls,
 angles of attack, and the composed rigid motion against finite differences
 of explicitly built inertial trajectories."""
 
@@ -334,7 +334,7 @@ def test_angle_of_attack_in_translation(hoverfly_case, alpha1, alpha2, beta):
 
 
 def test_mean_r2_speed_is_U(kin, hoverfly_case):
-    """SPEC §3: the mean mid-span (r2) speed over a cycle is U (1 in CFD units)."""
+    """docs/method.md §3: the mean mid-span (r2) speed over a cycle is U (1 in CFD units)."""
     n = 4000
     st = kin.frame((np.arange(n) + 0.5) / n * kin.tau_c)
     r2 = np.array([0.0, hoverfly_case.ref.r2 / hoverfly_case.ref.c, 0.0])

@@ -1,4 +1,4 @@
-"""Linear analysis (SPEC §10): the published A, B, eigenvalues and gains,
+"""Linear analysis (docs/method.md §10): the published A, B, eigenvalues and gains,
 and the invariants every derivative set must satisfy."""
 
 import itertools
@@ -28,21 +28,21 @@ from derivs.linear import (
 from derivs.problem import CONTROLS
 from derivs.resultsfile import load_derivative_set, read_linear, write_linear
 
-# SPEC §10, as printed.
-A_SPEC = np.array([
+# docs/method.md §10, as printed.
+A_PUBLISHED = np.array([
     [-0.0199, 0.0002, -0.0044, -0.0227],
     [-0.0006, -0.0196, 0, 0],
     [0.1991, 0.0043, -0.0026, 0],
     [0, 0, 1, 0],
 ])  # fmt: skip
-B_SPEC = np.array([
+B_PUBLISHED = np.array([
     [0, 0.0006, -0.0030, -0.0479],
     [-0.0321, -0.0453, 0, 0.0002],
     [0.0026, 0.0026, -0.3073, 0.0455],
     [0, 0, 0, 0],
 ])  # fmt: skip
-EIG_SPEC = [0.074 + 0.144j, 0.074 - 0.144j, -0.171, -0.020]
-GAINS_SPEC = {"k1": 3.751, "k2": 0.058, "k3": 1.293, "k4": 0.228}
+EIG_PUBLISHED = [0.074 + 0.144j, 0.074 - 0.144j, -0.171, -0.020]
+GAINS_PUBLISHED = {"k1": 3.751, "k2": 0.058, "k3": 1.293, "k4": 0.228}
 POLES = np.array([-0.14 + 0.144j, -0.14 - 0.144j, -0.14, -0.14])
 
 
@@ -85,8 +85,8 @@ def _block_diagonal_error(A_nn, modes):
 def test_A_B_reproduce_spec_to_printed_digits(dset):
     A, B = system_matrices(dset)
     # Printed to 4 decimals: rounding leaves at most half a unit of the last digit.
-    assert np.abs(A - A_SPEC).max() <= 0.5e-4
-    assert np.abs(B - B_SPEC).max() <= 0.5e-4
+    assert np.abs(A - A_PUBLISHED).max() <= 0.5e-4
+    assert np.abs(B - B_PUBLISHED).max() <= 0.5e-4
     assert np.all(B[3] == 0.0)
     assert A[0, 3] == -dset.g_plus and A[3, 2] == 1.0
 
@@ -94,8 +94,8 @@ def test_A_B_reproduce_spec_to_printed_digits(dset):
 def test_published_eigenvalues_and_modes(analysis):
     lam = analysis.eigenvalues
     # printed to 3 decimals: real and imaginary parts each within half a unit
-    assert np.abs(lam.real - np.real(EIG_SPEC)).max() <= 0.5e-3
-    assert np.abs(lam.imag - np.imag(EIG_SPEC)).max() <= 0.5e-3
+    assert np.abs(lam.real - np.real(EIG_PUBLISHED)).max() <= 0.5e-3
+    assert np.abs(lam.imag - np.imag(EIG_PUBLISHED)).max() <= 0.5e-3
     kinds = [m.kind for m in analysis.modes]
     assert kinds == ["oscillatory", "oscillatory", "subsidence", "subsidence"]
     assert [m.stable for m in analysis.modes] == [False, False, True, True]
@@ -129,16 +129,16 @@ def test_eigenvectors_relative_to_theta(analysis):
 def test_paper_gains_from_the_printed_matrices(dset):
     """The paper computed its gains from the matrices as printed (4 decimals):
     with them every gain comes out to the printed digits."""
-    model = LinearModel(A=A_SPEC, B=B_SPEC, wingbeat_frequency_hz=160.0)
+    model = LinearModel(A=A_PUBLISHED, B=B_PUBLISHED, wingbeat_frequency_hz=160.0)
     d = decoupled_design(model, "Phi", "phi_bar", AnalysisSettings())
-    for k, v in GAINS_SPEC.items():
+    for k, v in GAINS_PUBLISHED.items():
         assert d.gains[k] == pytest.approx(v, abs=0.5e-3), k
 
 
 def test_paper_gains_from_the_derivatives(analysis, dset):
     d = analysis.designs["Phi+phi_bar"]
     for k in ("k2", "k3", "k4"):
-        assert d.gains[k] == pytest.approx(GAINS_SPEC[k], abs=0.5e-3), k
+        assert d.gains[k] == pytest.approx(GAINS_PUBLISHED[k], abs=0.5e-3), k
     # k1 = (-0.14 - Zw/m) / (ZPhi/m) from the unrounded derivatives is 3.7542;
     # the paper's 3.751 is the same formula on the rounded A, B
     # (-0.14 + 0.0196) / -0.0321.  The derivatives are printed to 0.005, which
@@ -147,7 +147,7 @@ def test_paper_gains_from_the_derivatives(analysis, dset):
     k1 = d.gains["k1"]
     spread = (1 / abs(zphi) + abs(k1 / zphi)) * 0.005
     assert spread == pytest.approx(0.0115, abs=1e-4)
-    assert abs(k1 - GAINS_SPEC["k1"]) <= spread
+    assert abs(k1 - GAINS_PUBLISHED["k1"]) <= spread
     assert k1 == pytest.approx((-0.14 * m - dset.stability["Zw"]) / zphi, rel=1e-12)
     # sign convention c = +K x: λ4 = Zw/m + (ZPhi/m) k1 is the desired pole
     A, B = analysis.model.A, analysis.model.B
@@ -436,7 +436,7 @@ def test_other_insect_stops_after_the_modes(other):
     assert list(a.responses) == ["open_loop"]
     assert len(a.modes) == 4 and a.modal is not None
     assert _block_diagonal_error(a.modal.A_nn, a.modes) <= 1e-13
-    assert not np.allclose(a.model.A, A_SPEC, atol=1e-3)
+    assert not np.allclose(a.model.A, A_PUBLISHED, atol=1e-3)
     doc = json.loads(a.to_json())
     assert doc["B"] is None and doc["modal_B"] is None and doc["designs"] == {}
     assert doc["controllable_subsets"] is None

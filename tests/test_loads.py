@@ -1,4 +1,4 @@
-"""Loads assembly (SPEC §3, §4, §12): moment transfer to the CM, the mirrored
+"""Loads assembly (docs/method.md §3, §4, §12): moment transfer to the CM, the mirrored
 left wing, and the coefficients against hand calculations."""
 
 import math

@@ -1,6 +1,6 @@
 """Quasi-steady blade-element model (flapcfd.wing.quasisteady, derivs.aero_qs):
 known limits, mirror symmetry, the hover balance, derivative signs against
-the published CFD (SPEC §9) and the whole pipeline in seconds."""
+the published CFD (docs/method.md §9) and the whole pipeline in seconds."""
 
 import math
 import time
@@ -266,7 +266,7 @@ def test_quasi_steady_trim(qs_equilibrium, hoverfly_case):
 
 def test_derivative_signs_match_the_published_ones(qs_equilibrium, hoverfly_case):
     """Central differences at the quasi-steady equilibrium: the signs of the
-    large published derivatives (|value| > 0.1, SPEC §9) except M_α2, which
+    large published derivatives (|value| > 0.1, docs/method.md §9) except M_α2, which
     the quasi-steady model gets negative (docs/quasi-steady.md)."""
     from derivs.problem import EvalPoint
     from derivs.aero_qs import QuasiSteadyAero

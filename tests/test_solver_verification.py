@@ -249,7 +249,7 @@ def test_still_air_moving_grid_has_no_spurious_source(oh_grid, hoverfly_motion):
 # --------------------------------------------------------------------------- boundary conditions
 def test_cut_ghosts_on_the_grid_are_mirrored_cells_and_wall_ghosts_are_no_slip(
         oh_grid, hoverfly_motion):
-    """SPEC §12 pitfall on an O-H grid: beyond root and tip the i = 0 ghosts
+    """docs/method.md §12 pitfall on an O-H grid: beyond root and tip the i = 0 ghosts
     hold the cell across the sheet (j -> NJ-2-j in node terms), on the wing
     they hold 2 u_g - u (face value u_g); the ghost centroids match."""
     nodes, k_wall = oh_grid

@@ -1,4 +1,4 @@
-"""Trim (SPEC §8) on the analytic stand-in, whose equilibrium is known."""
+"""Trim (docs/method.md §8) on the analytic stand-in, whose equilibrium is known."""
 
 import json
 import math

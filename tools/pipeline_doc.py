@@ -5,7 +5,7 @@ derivatives with their fits, the linear analysis, the stored runs) or given
 on the command line as measured outside it (the wall time of the whole job,
 samples of the machine's load): nothing is typed in by hand.  The published
 numbers it sets beside the results come from the published derivative set
-(``cases/hoverfly-published-derivatives.toml``) and SPEC §8.
+(``cases/hoverfly-published-derivatives.toml``) and docs/method.md §8.
 
     python -m tools.pipeline_doc results/hoverfly-cfd-smoke.h5 \\
         --doc docs/validation.md --section pipeline-smoke \\
@@ -52,7 +52,7 @@ from derivs.report import _CONTROL_VARS, _derivative_rows, _md_table, published_
 __all__ = ["PUBLISHED_EQUILIBRIUM_DEG", "pipeline_section", "load_summary",
            "pipeline_elapsed", "main"]
 
-#: The published hoverfly equilibrium (SPEC §8): αd, αu, φ̄ in degrees.
+#: The published hoverfly equilibrium (docs/method.md §8): αd, αu, φ̄ in degrees.
 PUBLISHED_EQUILIBRIUM_DEG = {"alpha_d": 33.0, "alpha_u": 33.0, "phi_bar": 2.4}
 
 
@@ -283,7 +283,7 @@ def pipeline_section(results: str | Path, *, title: str, command: str,
         *(f"![{Path(fig).stem}]({fig})" for fig in figures),
         "### Eigenvalues and modes",
         "Per wing beat; times in wing beats. 'Published' is the analysis of the published "
-        "derivatives (SPEC §10: 0.074 ± 0.144i, −0.171, −0.020); each mode is set beside "
+        "derivatives (docs/method.md §10: 0.074 ± 0.144i, −0.171, −0.020); each mode is set beside "
         "the nearest published one.",
         _md_table(["mode", "this run", "kind", *labels, "published", "kind"],
                   _mode_rows(analysis, pub_analysis, tuple(other_analyses))),

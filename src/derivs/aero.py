@@ -98,7 +98,7 @@ def _without_point(signature: dict[str, dict[str, Any]]) -> dict[str, dict[str, 
 # analytic stand-in
 
 #: Linear part of the stand-in at its equilibrium: the published hoverfly
-#: derivatives (SPEC §9), so that its linear analysis looks like the study's.
+#: derivatives (docs/method.md §9), so that its linear analysis looks like the study's.
 #: Rows X+, Z+, M+; columns :data:`VARIABLES` (controls per radian).
 _STANDIN_DERIVATIVES = np.array([
     # u      w      q      Phi    a1     phibar a2

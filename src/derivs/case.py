@@ -1,5 +1,5 @@
 """The ``derivs`` tables of a case file: ``[trim]``, ``[series]`` and
-``[analysis]`` (SPEC §8–§10).
+``[analysis]`` (docs/method.md §8–§10).
 
 ``flapcfd`` passes these tables through unchecked; :func:`derivs_case`
 validates them with the same schema mechanism (:mod:`flapcfd.config`), fills
@@ -61,7 +61,7 @@ def _poles_rows(poles: tuple[complex, ...]) -> list[list[float]]:
 
 DERIVS_SCHEMA: dict[str, Table] = {
     "trim": Table(
-        "Equilibrium search (SPEC §8): Newton/Broyden on alpha_d, alpha_u, phi_bar until "
+        "Equilibrium search (docs/method.md §8): Newton/Broyden on alpha_d, alpha_u, phi_bar until "
         "|X+|, |Z+ + W+| and |M+| are below the tolerance.",
         {
             "tolerance": F(
@@ -105,7 +105,7 @@ DERIVS_SCHEMA: dict[str, Table] = {
         optional=True,
     ),
     "series": Table(
-        "Series about equilibrium (SPEC §9): the offsets of each varied quantity (the "
+        "Series about equilibrium (docs/method.md §9): the offsets of each varied quantity (the "
         "equilibrium itself is always included) and the order of the least-squares "
         "polynomial differentiated at equilibrium.",
         {
@@ -135,7 +135,7 @@ DERIVS_SCHEMA: dict[str, Table] = {
         optional=True,
     ),
     "analysis": Table(
-        "Linear analysis (SPEC §10), mapped onto derivs.linear.settings.AnalysisSettings; "
+        "Linear analysis (docs/method.md §10), mapped onto derivs.linear.settings.AnalysisSettings; "
         "poles per wing beat, given as [re, im] rows.",
         {
             "vertical_pole": F(
@@ -312,7 +312,7 @@ out (`/input/case`), so they show the values actually used.
   `_hz`, `_kg_m2`, `_kg_m3`, `_m_s2`, `_m2_s`); ratios name what they are
   divided by (`r2_over_R`, `thickness_over_chord`).
 - `*_plus` keys are the flight-dynamics non-dimensional quantities of
-  SPEC §4, in units of the speed U and the time t_w: U = 2 Φ n r2 is the
+  docs/method.md §4, in units of the speed U and the time t_w: U = 2 Φ n r2 is the
   mean flapping speed at the radius of gyration r2, t_w = 1/n one wing
   beat; u⁺ = δu/U, w⁺ = δw/U, q⁺ = q t_w (unit `1/t_w` below).  The poles
   and durations of `[analysis]` are per wing beat and in wing beats.  The

@@ -1,6 +1,6 @@
 """Derivative sets: the stability and control derivatives of a hovering
 insect with the non-dimensional mass, inertia and gravity they are scaled
-with (SPEC §9, §10).
+with (docs/method.md §9, §10).
 
 A derivative set is a TOML file::
 
@@ -52,7 +52,7 @@ __all__ = [
     "derivative_set_from_text",
 ]
 
-#: The scaling quantities of SPEC §2 / §10.
+#: The scaling quantities of docs/method.md §2 / §10.
 INSECT_NAMES = ("m_plus", "Iy_plus", "g_plus", "wingbeat_frequency_hz")
 
 _STATE_WORDS = {"u": "u+", "w": "w+", "q": "q+"}
@@ -69,7 +69,7 @@ def _derivative_doc(name: str) -> str:
 
 F = Field
 _INSECT = Table(
-    "Scaling of the equations of motion (SPEC §2): give all four numbers, or `case`.",
+    "Scaling of the equations of motion (docs/method.md §2): give all four numbers, or `case`.",
     {
         "m_plus": F("float", "non-dimensional mass m+", default=None, lo=0, lo_open=True),
         "Iy_plus": F(
@@ -98,13 +98,13 @@ SCHEMA: dict[str, Table] = {
     ),
     "insect": _INSECT,
     "stability": Table(
-        "Stability derivatives (non-dimensional, SPEC §4, §9).",
+        "Stability derivatives (non-dimensional, docs/method.md §4, §9).",
         {n: F("float", _derivative_doc(n)) for n in STABILITY_NAMES},
     ),
 }
 CONTROL_SCHEMA: dict[str, Table] = {
     "control": Table(
-        "Control derivatives per radian (SPEC §9); optional: without them the analysis "
+        "Control derivatives per radian (docs/method.md §9); optional: without them the analysis "
         "stops after the modes.",
         {n: F("float", _derivative_doc(n), unit="1/rad") for n in CONTROL_NAMES},
     ),
@@ -123,7 +123,7 @@ class DerivativeSet:
         The twelve control derivatives (per radian) by :data:`CONTROL_NAMES`,
         or ``None`` when the set has none.
     m_plus, Iy_plus, g_plus : float
-        Non-dimensional mass, pitch moment of inertia and gravity (SPEC §2).
+        Non-dimensional mass, pitch moment of inertia and gravity (docs/method.md §2).
     wingbeat_frequency_hz : float
         Wing-beat frequency n, which turns wing beats into seconds.
     name, description : str

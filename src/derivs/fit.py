@@ -1,5 +1,5 @@
 """Least-squares polynomial fits through a series and their derivative at
-equilibrium (SPEC §9)."""
+equilibrium (docs/method.md §9)."""
 
 from __future__ import annotations
 

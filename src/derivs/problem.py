@@ -151,7 +151,7 @@ class EvalPoint:
         delta_phi_bar: float = 0.0,
         delta_alpha2: float = 0.0,
     ) -> EvalPoint:
-        """Apply controls (radians, SPEC §3): Δα1 adds to both angles of
+        """Apply controls (radians, docs/method.md §3): Δα1 adds to both angles of
         attack, Δα2 adds to αd and subtracts from αu."""
         return replace(
             self,

@@ -494,7 +494,7 @@ def write_derivatives(f: h5py.File, dset: DerivativeSet, group: str = "derivativ
     ds = g.create_dataset("stability", data=dset.stability_array())
     ds.attrs["names"] = list(STABILITY_NAMES)
     ds.attrs["units"] = ["1"] * len(STABILITY_NAMES)
-    ds.attrs["doc"] = "non-dimensional derivatives of X+, Z+, M+ by u+, w+, q+ (SPEC §4)"
+    ds.attrs["doc"] = "non-dimensional derivatives of X+, Z+, M+ by u+, w+, q+ (docs/method.md §4)"
     if dset.control is not None:
         dc = g.create_dataset("control", data=dset.control_array())
         dc.attrs["names"] = list(CONTROL_NAMES)

@@ -1,4 +1,4 @@
-"""Series about equilibrium and the derivatives they give (SPEC §9).
+"""Series about equilibrium and the derivatives they give (docs/method.md §9).
 
 One quantity of :data:`derivs.problem.VARIABLES` is varied at a time; each
 series gives X⁺, Z⁺, M⁺ against the offset, a least-squares polynomial

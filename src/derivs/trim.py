@@ -1,4 +1,4 @@
-"""Equilibrium (trim, SPEC §8): find αd, αu, φ̄ with X̄⁺ = 0, Z̄⁺ = −W⁺, M̄⁺ = 0.
+"""Equilibrium (trim, docs/method.md §8): find αd, αu, φ̄ with X̄⁺ = 0, Z̄⁺ = −W⁺, M̄⁺ = 0.
 
 The unknowns are the controls Δα1, Δα2, Δφ̄ about the current guess.  The
 Jacobian of the residual (X⁺, Z⁺ + W⁺, M⁺) by them is taken once by finite

@@ -1,5 +1,5 @@
 """Case files: the insect, its wing, its kinematics, the fluid and the CFD
-settings (SPEC §2–§7), with the reference quantities that follow from them.
+settings (docs/method.md §2–§7), with the reference quantities that follow from them.
 
 A case is a TOML file.  Every key is documented in :data:`CASE_SCHEMA` (and
 in ``docs/case-files.md``, generated from it); angles are in degrees in the
@@ -55,7 +55,7 @@ CASE_SCHEMA: dict[str, Table] = {
         },
     ),
     "insect": Table(
-        "Morphology (SPEC §2).",
+        "Morphology (docs/method.md §2).",
         {
             "mass_mg": F("float", "body mass m", lo=0, lo_open=True, unit="mg"),
             "wing_length_mm": F("float", "wing length R", lo=0, lo_open=True, unit="mm"),
@@ -72,7 +72,7 @@ CASE_SCHEMA: dict[str, Table] = {
         },
     ),
     "wing": Table(
-        "Wing geometry (SPEC §5).",
+        "Wing geometry (docs/method.md §5).",
         {
             "planform": F(
                 "str", "'beta': Ellington beta-function chord matched to S, R, r2; "
@@ -100,7 +100,7 @@ CASE_SCHEMA: dict[str, Table] = {
         },
     ),
     "kinematics": Table(
-        "Wing kinematics at the reference state (SPEC §3).",
+        "Wing kinematics at the reference state (docs/method.md §3).",
         {
             "stroke_amplitude_deg": F("float", "stroke amplitude Phi", lo=0, hi=180, lo_open=True,
                                       unit="deg"),
@@ -121,7 +121,7 @@ CASE_SCHEMA: dict[str, Table] = {
         },
     ),
     "controls": Table(
-        "Control inputs added to the kinematics (SPEC §3); zero at the reference state.",
+        "Control inputs added to the kinematics (docs/method.md §3); zero at the reference state.",
         {
             "delta_Phi_deg": F("float", "change of stroke amplitude", default=0.0, lo=-90, hi=90,
                                unit="deg"),
@@ -137,7 +137,7 @@ CASE_SCHEMA: dict[str, Table] = {
         optional=True,
     ),
     "body_motion": Table(
-        "Steady body motion for derivative runs (SPEC §4 units).",
+        "Steady body motion for derivative runs (docs/method.md §4 units).",
         {
             "u_plus": F("float", "forward velocity perturbation du/U", default=0.0, lo=-1, hi=1,
                         unit="U"),
@@ -163,7 +163,7 @@ CASE_SCHEMA: dict[str, Table] = {
         optional=True,
     ),
     "cfd": Table(
-        "Flow-solver settings (SPEC §6–§7).",
+        "Flow-solver settings (docs/method.md §6–§7).",
         {
             "level": F("str", "grid level, defined in grids/levels.toml", default="coarse"),
             "steps_per_cycle": F(
@@ -236,7 +236,7 @@ CASE_SCHEMA: dict[str, Table] = {
 
 @dataclass(frozen=True)
 class Reference:
-    """Dimensional data and reference quantities (SPEC §2 table, §4).
+    """Dimensional data and reference quantities (docs/method.md §2 table, §4).
 
     SI units unless the name says otherwise; ``*_plus`` are the
     flight-dynamics non-dimensional values (speed U, time t_w).
@@ -285,7 +285,7 @@ class Case:
 
     @property
     def ref(self) -> Reference:
-        """The reference quantities that follow from the tables (SPEC §2, §4)."""
+        """The reference quantities that follow from the tables (docs/method.md §2, §4)."""
         return reference_quantities(self.tables)
 
     def resolved_text(self) -> str:

@@ -2,7 +2,7 @@
 evaluation): coefficient time histories and their cycle means.
 
 C_V = -Z+, C_H = X+, C_M = M+: both wings, about the centre of mass, body
-axes, on 1/2 rho U^2 St (and c for the moment), SPEC §4 and §7.
+axes, on 1/2 rho U^2 St (and c for the moment), docs/method.md §4 and §7.
 """
 
 from __future__ import annotations

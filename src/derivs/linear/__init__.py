@@ -1,4 +1,4 @@
-"""Linear longitudinal flight dynamics of a hovering insect (SPEC §10).
+"""Linear longitudinal flight dynamics of a hovering insect (docs/method.md §10).
 
 State x = [δu⁺, δw⁺, δq⁺, δθ], controls c = [ΔΦ, Δα1, Δφ̄, Δα2], time in
 wing beats: ẋ = A x + B c.  From a :class:`~derivs.derivset.DerivativeSet`

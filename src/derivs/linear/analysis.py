@@ -1,5 +1,5 @@
 """The whole linear analysis of one derivative set: :func:`analyze` does
-everything SPEC §10 asks for and returns a :class:`LinearAnalysis`, which
+everything docs/method.md §10 asks for and returns a :class:`LinearAnalysis`, which
 writes itself to JSON; its HDF5 form, the ``linear/`` group of a results file,
 is :mod:`derivs.resultsfile`'s (:func:`~derivs.resultsfile.write_linear`,
 :func:`~derivs.resultsfile.read_linear`).
@@ -36,7 +36,7 @@ __all__ = ["LinearAnalysis", "analyze"]
 
 @dataclass(frozen=True)
 class LinearAnalysis:
-    """Everything SPEC §10 asks for, for one derivative set.
+    """Everything docs/method.md §10 asks for, for one derivative set.
 
     Attributes
     ----------
@@ -133,7 +133,7 @@ class LinearAnalysis:
 
 
 def analyze(dset: DerivativeSet, settings: AnalysisSettings | None = None) -> LinearAnalysis:
-    """The whole linear analysis of SPEC §10 for a derivative set.
+    """The whole linear analysis of docs/method.md §10 for a derivative set.
 
     Without control derivatives it stops after the modes and the modal
     form of A.  A design that cannot be made is left out with a note.

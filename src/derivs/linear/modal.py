@@ -16,7 +16,7 @@ __all__ = ["ModalDecomposition", "modal_authority", "modal_decomposition"]
 
 @dataclass(frozen=True)
 class ModalDecomposition:
-    """x = M ξ, ξ̇ = A_nn ξ + B_n c (SPEC §10).
+    """x = M ξ, ξ̇ = A_nn ξ + B_n c (docs/method.md §10).
 
     Attributes
     ----------

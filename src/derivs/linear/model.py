@@ -1,4 +1,4 @@
-"""The linear model ẋ = A x + B c of SPEC §10 .
+"""The linear model ẋ = A x + B c of docs/method.md §10 .
 
 State x = [δu⁺, δw⁺, δq⁺, δθ] (:data:`derivs.problem.STATES`), controls
 c = [ΔΦ, Δα1, Δφ̄, Δα2] (:data:`derivs.problem.CONTROLS`), time in wing beats.  A and B
@@ -21,7 +21,7 @@ __all__ = ["LinearModel", "system_matrices"]
 
 @dataclass(frozen=True)
 class LinearModel:
-    """ẋ = A x + B c in wing-beat time (SPEC §10).
+    """ẋ = A x + B c in wing-beat time (docs/method.md §10).
 
     Attributes
     ----------
@@ -46,7 +46,7 @@ class LinearModel:
 
 
 def system_matrices(dset: DerivativeSet) -> tuple[np.ndarray, np.ndarray | None]:
-    """A and B of SPEC §10 from the derivatives and m⁺, Iy⁺, g⁺.
+    """A and B of docs/method.md §10 from the derivatives and m⁺, Iy⁺, g⁺.
 
     Returns
     -------

@@ -1,4 +1,4 @@
-"""Provenance for every HDF5 file the project writes (SPEC §11).
+"""Provenance for every HDF5 file the project writes (docs/method.md §11).
 
 Each file carries, as root attributes, ``format`` (what kind of file),
 ``format_version``, ``creator`` and ``creator_version``, ``created`` (UTC,

@@ -1,6 +1,6 @@
 """Run files (HDF5).
 
-A run file describes itself (SPEC §11): provenance and the resolved case
+A run file describes itself (docs/method.md §11): provenance and the resolved case
 text (:func:`flapcfd.io.provenance.stamp`), the coefficient and convergence
 histories, one mean per completed cycle, and a checkpoint with the solver's
 exact state, so that the file alone lets the run be repeated or resumed.

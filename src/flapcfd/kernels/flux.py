@@ -32,7 +32,7 @@ number), so no eigenvector matrix, which degenerates there, is needed.
 Reconstruction: MUSCL κ = 1/3 without limiter (third-order upwind-biased in
 index space), or first order.
 
-Viscous flux (Laplacian form, SPEC §7): −ν (∇u)_f · S with the face gradient
+Viscous flux (Laplacian form, docs/method.md §7): −ν (∇u)_f · S with the face gradient
 
     (∇u)_f = ḡ + [(u_R − u_L) − ḡ·d] ⊗ d / |d|²,   d = x_R − x_L,
 

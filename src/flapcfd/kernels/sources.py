@@ -10,7 +10,7 @@ with R the face fluxes.  The discrete divergence is the one the scheme
 conserves, ∇·u = R*_p/(β vol): the net numerical volume flux of the cell
 (which vanishes at pseudo-convergence), not the central Σ ū_f·S_f.
 Ω×u alone is the frame term of the absolute
-velocity in wing-frame components (SPEC §7, §12).
+velocity in wing-frame components (docs/method.md §7, §12).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""O-H grid around the right wing (SPEC §6), its levels, quality report and files.
+"""O-H grid around the right wing (docs/method.md §6), its levels, quality report and files.
 
 Topology and array conventions are those of ``docs/architecture.md``:
 ``nodes[i, j, k]`` in the wing frame, units of c̄; i from the wing surface

@@ -1,4 +1,4 @@
-"""Incompressible Navier–Stokes solver in the wing frame (SPEC §7).
+"""Incompressible Navier–Stokes solver in the wing frame (docs/method.md §7).
 
     ∂u/∂t + ∇·[(u − u_g) ⊗ u] + Ω × u + ∇p = (1/Re) ∇²u,   ∇·u = 0,
 

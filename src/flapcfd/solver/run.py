@@ -3,7 +3,7 @@ coefficient histories and cycle means, the periodicity test, progress on
 the terminal, atomic checkpoints, exact restarts, divergence and interrupt
 handling, and flow-field output.
 
-The run only orchestrates (SPEC §7 outputs): the flow solver
+The run only orchestrates (docs/method.md §7 outputs): the flow solver
 (:class:`flapcfd.solver.flow.FlowSolver`) advances the flow, :mod:`flapcfd.wing.loads`
 turns the right wing's loads into C_V, C_H, C_M of both wings about the CM,
 :func:`flapcfd.results.cycle_means` averages them and :mod:`flapcfd.io.runfile`

@@ -1,4 +1,4 @@
-"""Wing geometry (SPEC §5): the planform, the section and their union.
+"""Wing geometry (docs/method.md §5): the planform, the section and their union.
 
 Everything here is in the wing frame of ``docs/architecture.md`` and in units
 of the mean chord c̄ (the case's ``insect.mean_chord_mm``): ``y`` along the
@@ -74,7 +74,7 @@ the rescaling to S, large enough that the sheet beyond the span ends keeps
 cells of sensible size."""
 
 MOMENT_TOLERANCE = 0.005
-"""Largest relative error of S, c̄ and r̂2 against the case (SPEC §5)."""
+"""Largest relative error of S, c̄ and r̂2 against the case (docs/method.md §5)."""
 
 _CLOSURE_POWER = 4  # exponent of the smooth maximum: zero chord slope at the ends
 _ArrayFn = Callable[[np.ndarray], np.ndarray]

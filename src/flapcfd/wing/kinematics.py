@@ -1,4 +1,4 @@
-"""Wing motion as one rigid motion of the wing frame (SPEC §3, §4, §7).
+"""Wing motion as one rigid motion of the wing frame (docs/method.md §3, §4, §7).
 
 Every motion (the flapping kinematics with its controls and body motion, and
 the validation motions) is reduced to a :class:`FrameState`: the orientation
@@ -142,7 +142,7 @@ class FrameState:
 
 def mirror_frame(state: FrameState) -> FrameState:
     """The left wing's frame: the mirror image of the right wing's in the
-    body x-z plane (SPEC §3).
+    body x-z plane (docs/method.md §3).
 
     The left wing frame has x_wL = P x_w (leading edge), y_wL = P y_w (root
     to tip, now towards -y) and z_wL = -P z_w, P = diag(1, -1, 1), so that
@@ -176,7 +176,7 @@ def flip_law(sigma: ArrayLike) -> tuple[Array, Array, Array]:
     """The flip law F(s) = s - sin(2 pi s)/(2 pi) and its first two derivatives.
 
     F rises from 0 to 1 on 0 <= s <= 1 with F' = 1 - cos(2 pi s) and
-    F'' = 2 pi sin(2 pi s), both zero at the ends (SPEC §3).
+    F'' = 2 pi sin(2 pi s), both zero at the ends (docs/method.md §3).
 
     Parameters
     ----------
@@ -286,7 +286,7 @@ class Motion(Protocol):
 
 @dataclass(frozen=True)
 class FlappingKinematics:
-    """Flapping and flip kinematics with controls and body motion (SPEC §3).
+    """Flapping and flip kinematics with controls and body motion (docs/method.md §3).
 
     Angles in radians with the controls already applied; rates and times in
     CFD units.  Functions of the cycle fraction s = t/tau_c (t = 0 is the

@@ -1,5 +1,5 @@
 """From the right wing's surface loads to the insect's force and moment
-coefficients (SPEC §3, §4, §7, §12).
+coefficients (docs/method.md §3, §4, §7, §12).
 
 The flow solver gives the right wing's force F_w and its moment about the
 hinge M_w in wing-frame components, CFD units (rho U² c̄² and rho U² c̄³).
@@ -102,7 +102,7 @@ def st_c2(ref: Reference) -> float:
 def coefficients(
     state: FrameState, F_w: npt.ArrayLike, M_w: npt.ArrayLike, St_c2: float
 ) -> tuple[Array, Array, Array]:
-    """The insect's force and pitching-moment coefficients (SPEC §4, §7).
+    """The insect's force and pitching-moment coefficients (docs/method.md §4, §7).
 
     Parameters
     ----------
