@@ -315,7 +315,6 @@ def test_sigint_finishes_the_step_and_writes_a_checkpoint(case, tmp_path, repo_r
 
 @pytest.mark.slow
 def test_real_solver_smoke_cycle_and_exact_restart(hoverfly_case, tmp_path):
-    pytest.importorskip("flapcfd.solver.flow")
     case = hoverfly_case.with_values(cfd={"level": "smoke"})
     full = run_case(case, cycles=1, out=tmp_path / "a.h5", progress=None)
     spc = full.meta["steps_per_cycle"]
