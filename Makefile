@@ -23,7 +23,8 @@ install: $(STAMP)
 # pipeline (trim, 28-point series, fits, derivatives, linear analysis) with
 # the CFD on grid level $(LEVEL), MPI on $(NP) ranks (mpiexec from the mpich
 # wheel in .venv/bin; the evaluations running at once share the machine's
-# numba threads, so a lone trim step uses all cores), then the report.
+# numba threads, so a lone trim step may use all cores: flapcfd/threads.py),
+# then the report.
 # Writes results/hoverfly-cfd-$(LEVEL).h5 (the CFD run files with their
 # checkpoints in results/hoverfly-cfd-$(LEVEL).runs/) and
 # results/hoverfly-cfd-$(LEVEL)-report/report.md with its figures.  Run it
