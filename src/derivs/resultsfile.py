@@ -44,7 +44,7 @@ from flapcfd.io.h5 import open_h5
 from flapcfd.io.provenance import h5_text, read_stamp, stamp
 from flapcfd.results import RunResult
 
-from derivs import __version__
+from derivs._version import __version__
 from derivs.derivset import (
     CONTROL_NAMES,
     INSECT_NAMES,

@@ -1,0 +1,3 @@
+"""The version of derivs (one place, read by the package and its files' provenance)."""
+
+__version__ = "0.1.0"
