@@ -110,3 +110,83 @@ def test_runs_of_another_case_in_the_store_are_not_counted(hoverfly_case, repo_r
     assert re.search(rf"\| λ1 \| [^|]+ \| [^|]+ \| {z} \| \+0\.0744 \+0\.1444i \|", text)
     assert "| derivative | this run | published | ratio | fit residual (RMS) | std. error " \
            "| 28-point | difference |" in text
+    # and the same from the numbers kept of it (the unused runs, the comparison)
+    from tools.pipeline_doc import pipeline_data, pipeline_markdown
+
+    data = pipeline_data(copy, title="T", command="derivs run",
+                         compare=((results.out, "28-point"),))
+    assert pipeline_markdown(_kept(tmp_path / "v.md", "three", text, data)) == text
+
+
+def _kept(doc, section, text, data):
+    """``data`` through the JSON that :func:`tools.markdown.write_section` keeps."""
+    from tools import markdown
+
+    markdown.write_section(doc, section, text, data)
+    return markdown.section_data(doc, section)
+
+
+def test_a_section_renders_again_from_its_kept_numbers(results, tmp_path, capsys):
+    """The command line keeps the section's numbers beside the page;
+    ``--from-json`` renders the same bytes from them, with the results files
+    gone."""
+    from tools import markdown
+    from tools.pipeline_doc import pipeline_data, pipeline_markdown
+
+    files = tmp_path / "results"
+    files.mkdir()
+    this, other = files / "this.h5", files / "other.h5"
+    this.write_bytes(results.out.read_bytes())
+    other.write_bytes(results.out.read_bytes())
+    load, log, note = tmp_path / "load.txt", tmp_path / "run.log", tmp_path / "note.md"
+    load.write_text(" 09:13:35 up 1:17,  0 user,  load average: 2.72, 3.42, 4.19\n")
+    log.write_text("[derivs] evaluation 33/33 done: y (2.0 s, rank 1); 0 left, elapsed 0:14:50\n")
+    note.write_text("A note.\n")
+    doc = tmp_path / "docs" / "validation.md"
+    doc.parent.mkdir()
+    doc.write_text("# V\n\nhand-written\n")
+    assert main([str(this), "--doc", str(doc), "--section", "pipeline-x", "--command", "make run",
+                 "--wall-s", "900", "--pipeline-log", str(log), "--load-samples", str(load),
+                 "--commit", "abc1234", "--compare", str(other), "other", "--figure",
+                 "figures/a.png", "--note-file", str(note)]) == 0
+    assert "numbers kept in" in capsys.readouterr().out
+    written = doc.read_text()
+    kept = markdown.data_path(doc, "pipeline-x")
+    assert kept == tmp_path / "docs" / "data" / "validation.pipeline-x.json"
+    expected = pipeline_section(this, title="The whole pipeline with the CFD, level ?",
+                                command="make run", wall_s=900.0,
+                                load="2.72–2.72 (mean 2.72, 1 samples)", commit="abc1234",
+                                note="A note.", compare=((other, "other"),),
+                                figures=("figures/a.png",), pipeline_s=890.0)
+    assert f"<!-- BEGIN pipeline-x -->\n{expected}<!-- END pipeline-x -->" in written
+    this.unlink()
+    other.unlink()
+    assert pipeline_markdown(markdown.section_data(doc, "pipeline-x")) == expected
+    doc.write_text("# V\n\nhand-written\n\n<!-- BEGIN pipeline-x -->\nold\n<!-- END pipeline-x -->\n")
+    assert main(["--from-json", "--doc", str(doc), "--section", "pipeline-x"]) == 0
+    assert doc.read_text() == written
+
+    # two compared files (no difference column), straight through the JSON
+    data = pipeline_data(results.out, title="T", command="c",
+                         compare=((results.out, "a"), (results.out, "b")))
+    assert (pipeline_markdown(_kept(doc, "two", "", data))
+            == pipeline_section(results.out, title="T", command="c",
+                                compare=((results.out, "a"), (results.out, "b"))))
+
+
+def test_command_line_needs_a_results_file_or_from_json(results, tmp_path, capsys):
+    doc = tmp_path / "validation.md"
+    with pytest.raises(SystemExit) as e:
+        main(["--doc", str(doc), "--section", "s", "--command", "c"])
+    assert e.value.code == 2
+    assert "give the results file" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([str(results.out), "--doc", str(doc), "--section", "s"])
+    assert "--command is required" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["--from-json", str(results.out), "--doc", str(doc), "--section", "s",
+              "--command", "c"])
+    assert "drop RESULTS, --command" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["--from-json", "--doc", str(doc), "--section", "s"])
+    assert "no numbers kept for section 's'" in capsys.readouterr().err

@@ -52,3 +52,49 @@ def test_command_line_writes_the_section_and_refuses_wrong_files(files, tmp_path
     assert "expected 'quasi-steady'" in capsys.readouterr().err
     assert main([str(qs.out), str(qs.out), "--doc", str(doc), "--figure", ""]) == 2
     assert "give a CFD results file" in capsys.readouterr().err
+
+
+def test_the_section_and_figure_render_again_from_the_kept_numbers(files, tmp_path, capsys):
+    """The command line keeps the numbers beside the page; ``--from-json``
+    renders the same section and figure from them, with the results files
+    gone."""
+    from tools import markdown
+    from tools.qs_compare import comparison_data, comparison_markdown
+
+    qs, other = files
+    q, a = tmp_path / "qs.h5", tmp_path / "analytic.h5"
+    q.write_bytes(qs.out.read_bytes())
+    a.write_bytes(other.out.read_bytes())
+    doc, fig = tmp_path / "docs" / "qs.md", tmp_path / "docs" / "figures" / "f.png"
+    assert main([str(q), str(a), "--doc", str(doc), "--figure", str(fig)]) == 0
+    written, drawn = doc.read_text(), fig.read_bytes()
+    assert "](figures/f.png)" in written
+    assert markdown.data_path(doc, "qs-vs-cfd") == tmp_path / "docs" / "data" / "qs.qs-vs-cfd.json"
+    expected = comparison_section(q, a, figure=tmp_path / "g.png", figure_link="figures/f.png")
+    assert f"<!-- BEGIN qs-vs-cfd -->\n{expected}\n<!-- END qs-vs-cfd -->" in written
+    assert comparison_markdown(comparison_data(q, a)) == comparison_section(q, a)
+    q.unlink()
+    a.unlink()
+    fig.unlink()
+    kept = markdown.section_data(doc, "qs-vs-cfd")
+    assert comparison_markdown(kept, figure=tmp_path / "h.png",
+                               figure_link="figures/f.png") == expected
+    doc.write_text("# QS\n")
+    assert main(["--from-json", "--doc", str(doc), "--figure", str(fig)]) == 0
+    assert "numbers kept in" in capsys.readouterr().out
+    assert doc.read_text() == "# QS\n\n" + written[written.index("<!-- BEGIN"):]
+    assert fig.read_bytes() == drawn  # the time courses were kept exactly
+
+
+def test_command_line_needs_two_files_or_from_json(files, tmp_path, capsys):
+    qs, other = files
+    doc = tmp_path / "qs.md"
+    with pytest.raises(SystemExit) as e:
+        main([str(qs.out), "--doc", str(doc)])
+    assert e.value.code == 2
+    assert "give the two results files" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["--from-json", str(qs.out), "--doc", str(doc)])
+    assert "drop QS" in capsys.readouterr().err
+    assert main(["--from-json", "--doc", str(doc), "--figure", ""]) == 2
+    assert "no numbers kept for section 'qs-vs-cfd'" in capsys.readouterr().err

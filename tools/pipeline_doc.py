@@ -13,7 +13,14 @@ numbers it sets beside the results come from the published derivative set
 
 The section replaces the text between ``<!-- BEGIN <section> -->`` and
 ``<!-- END <section> -->`` in the document (appended when the markers are
-missing), the convention of :mod:`tools.validation`.
+missing), the convention of :mod:`tools.validation`.  The numbers it is
+rendered from (:func:`pipeline_data`) are kept beside the page in
+``docs/data/<page>.<section>.json`` (:func:`tools.markdown.write_section`), so
+
+    python -m tools.pipeline_doc --from-json --doc docs/validation.md --section pipeline-smoke
+
+renders the section again (:func:`pipeline_markdown`) without the results
+file, which is large and not committed.
 """
 
 from __future__ import annotations
@@ -24,15 +31,17 @@ import os
 import platform
 import re
 import sys
+from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from flapcfd.case import case_from_text
-from tools.markdown import update_section
+from tools import markdown
 
 from derivs.problem import CONTROL_NAMES, STABILITY_NAMES, VARIABLES
-from derivs.linear import LinearAnalysis, analyze
+from derivs.linear import analyze
 from derivs.resultsfile import (
     load_derivative_set,
     open_results,
@@ -45,12 +54,13 @@ from derivs.resultsfile import (
     read_run_index,
     read_runs_header,
     read_series,
+    StoredFit,
 )
 from derivs.pipeline import _START_TEXT
 from derivs.report import _CONTROL_VARS, _derivative_rows, _md_table, published_set_for
 
-__all__ = ["PUBLISHED_EQUILIBRIUM_DEG", "pipeline_section", "load_summary",
-           "pipeline_elapsed", "main"]
+__all__ = ["PUBLISHED_EQUILIBRIUM_DEG", "pipeline_section", "pipeline_data",
+           "pipeline_markdown", "load_summary", "pipeline_elapsed", "main"]
 
 #: The published hoverfly equilibrium (docs/method.md §8): αd, αu, φ̄ in degrees.
 PUBLISHED_EQUILIBRIUM_DEG = {"alpha_d": 33.0, "alpha_u": 33.0, "phi_bar": 2.4}
@@ -106,9 +116,40 @@ def _opt(v: float | None) -> str:
     return "—" if v is None else f"{v:.1f}"
 
 
-def _mode_rows(analysis: LinearAnalysis, published: LinearAnalysis,
-               others: tuple[LinearAnalysis, ...] = ()) -> list[list[str]]:
-    """Each mode of ``analysis`` beside the nearest one of ``published``
+def _mode_data(modes) -> list[dict[str, Any]]:
+    """What the mode table shows of each mode (in the analysis's order), as
+    plain numbers; :func:`_modes` turns it back."""
+    def opt(v: float | None) -> float | None:
+        return None if v is None else float(v)
+
+    return [{"index": int(m.index),
+             "eigenvalue": [float(m.eigenvalue.real), float(m.eigenvalue.imag)],
+             "kind": str(m.kind), "stable": bool(m.stable), "period": opt(m.period),
+             "time_to_double": opt(m.time_to_double), "time_to_half": opt(m.time_to_half)}
+            for m in modes]
+
+
+@dataclass(frozen=True)
+class _Mode:
+    """A mode as far as the mode table uses it (the fields of
+    :class:`derivs.linear.modes.Mode` of the same names)."""
+
+    index: int
+    eigenvalue: complex
+    kind: str
+    stable: bool
+    period: float | None
+    time_to_double: float | None
+    time_to_half: float | None
+
+
+def _modes(data: list[dict[str, Any]]) -> list[_Mode]:
+    return [_Mode(**{**m, "eigenvalue": complex(*m["eigenvalue"])}) for m in data]
+
+
+def _mode_rows(modes: list[_Mode], published: list[_Mode],
+               others: tuple[list[_Mode], ...] = ()) -> list[list[str]]:
+    """Each mode of ``modes`` beside the nearest one of ``published``
     (eigenvalue and kind) and the nearest eigenvalue of each of ``others``."""
     def kind(m) -> str:
         t = (f"doubles in {_opt(m.time_to_double)}" if m.time_to_double is not None
@@ -116,9 +157,9 @@ def _mode_rows(analysis: LinearAnalysis, published: LinearAnalysis,
         period = f", period {_opt(m.period)}" if m.period is not None else ""
         return f"{m.kind}, {'stable' if m.stable else 'unstable'}; {t}{period}"
 
-    refs = [list(a.modes) for a in (*others, published)]
+    refs = [list(a) for a in (*others, published)]
     rows = []
-    for mode in analysis.modes:  # pair each mode with the nearest one of each
+    for mode in modes:  # pair each mode with the nearest one of each
         *near, pub = [ref.pop(int(np.argmin([abs(mode.eigenvalue - p.eigenvalue) for p in ref])))
                       for ref in refs]
         rows.append([f"λ{mode.index}", _z(mode.eigenvalue), kind(mode),
@@ -126,12 +167,28 @@ def _mode_rows(analysis: LinearAnalysis, published: LinearAnalysis,
     return rows
 
 
-def pipeline_section(results: str | Path, *, title: str, command: str,
-                     wall_s: float | None = None, load: str | None = None,
-                     commit: str | None = None, published: str | Path | None = None,
-                     note: str = "", compare: tuple[tuple[str | Path, str], ...] = (),
-                     figures: tuple[str, ...] = (), pipeline_s: float | None = None) -> str:
-    """The Markdown section (without its markers) for a finished results file.
+def _equilibrium_angles(eq) -> dict[str, float]:
+    return {k: float(eq.attrs[k]) for k in PUBLISHED_EQUILIBRIUM_DEG}
+
+
+def pipeline_data(results: str | Path, *, title: str, command: str,
+                  wall_s: float | None = None, load: str | None = None,
+                  commit: str | None = None, published: str | Path | None = None,
+                  note: str = "", compare: tuple[tuple[str | Path, str], ...] = (),
+                  figures: tuple[str, ...] = (), pipeline_s: float | None = None
+                  ) -> dict[str, Any]:
+    """Everything the section of a finished results file shows, as plain
+    numbers and strings (JSON-able), for :func:`pipeline_markdown` and
+    :func:`tools.markdown.write_section`.
+
+    It holds the equilibrium (angles in radians, residuals, trim settings),
+    the derivatives with their fits, the published values, the modes of this
+    run, of the compared files and of the published derivatives (analysed
+    here with this run's analysis settings), the stored runs (counts, cycles,
+    wall times), and the provenance: the file's creation time and numba
+    version, and this machine's CPU, architecture, system and CPU count.
+    Paths are kept as the section shows them (relative to the working
+    folder where inside it).
 
     Parameters
     ----------
@@ -175,8 +232,6 @@ def pipeline_section(results: str | Path, *, title: str, command: str,
         settings = read_runs_header(f).settings
         eq = read_equilibrium(f)
         a = eq.attrs
-        res = eq.residual
-        hist_roles = eq.role
         series = read_series(f)
         where = {}  # run key -> what it was: 'trim' or 'series u +0.05'
         for key in eq.keys:
@@ -197,96 +252,145 @@ def pipeline_section(results: str | Path, *, title: str, command: str,
             if isinstance(meta.get("wall_s"), np.ndarray) and "steps_per_cycle" in meta:
                 w, n = meta["wall_s"], int(meta["steps_per_cycle"])
                 cycle_walls += [float(w[i:i + n].sum()) for i in range(0, len(w) - n + 1, n)]
-            runs.append((key, len(run.cycle_CV), bool(attrs["periodic"]),
-                         float(attrs["wall_s"]),
-                         float(meta["change"]) if "change" in meta else math.nan))
-        fit_order = series["u"].fit_order
-        series_sizes = {v: len(series[v].offset) - 1 for v in VARIABLES if v in series}
-        created = root.get("created", "?")
-        case_source = root.get("case_source", "?")
-        model = root.get("aero_model", "?")
-        numba_version = root.get("numba_version", "?")
+            runs.append({"key": key, "where": where[key], "cycles": len(run.cycle_CV),
+                         "periodic": bool(attrs["periodic"]), "wall_s": float(attrs["wall_s"]),
+                         "change": float(meta["change"]) if "change" in meta else math.nan})
         fits = read_fits(f)
-        pvals = {**pub.stability, **(pub.control or {})}
-        head = ["derivative", "this run", "published", "ratio", "fit residual (RMS)",
-                "std. error"]
-        others: list[dict[str, float]] = []
-        other_eq: list[dict[str, float]] = []  # equilibrium angles (rad) by name
-        other_analyses: list[LinearAnalysis] = []
+        others = []
         for path, label in compare:
             with open_results(path) as g:
                 oset = read_derivatives(g, source=str(path))
-                other_eq.append({k: float(read_equilibrium(g).attrs[k])
-                                 for k in PUBLISHED_EQUILIBRIUM_DEG})
-                other_analyses.append(read_linear(g))
-            others.append({**oset.stability, **(oset.control or {})})
-            head.append(label)
-        if len(compare) == 1:
-            head.append("difference")
+                others.append({"label": label,
+                               "equilibrium": _equilibrium_angles(read_equilibrium(g)),
+                               "derivatives": {**oset.stability, **(oset.control or {})},
+                               "modes": _mode_data(read_linear(g).modes)})
+        data = {
+            "title": title, "note": note, "command": command, "wall_s": wall_s,
+            "pipeline_s": pipeline_s, "load": load, "commit": commit,
+            "figures": list(figures),
+            "case_source": _relative(root.get("case_source", "?")),
+            "aero_model": root.get("aero_model", "?"),
+            "created": root.get("created", "?"),
+            "numba_version": root.get("numba_version", "?"),
+            "level": settings.get("level", "?"),
+            # a list of pairs, not a mapping: the keys are shown in the file's order
+            "cfd": [[k, v] for k, v in settings.get("case", {}).get("cfd", {}).items()],
+            "equilibrium": {
+                **_equilibrium_angles(eq),
+                "start_from": None if a.get("start_from") is None else str(a["start_from"]),
+                "iterations": int(a["iterations"]), "method": str(a["method"]),
+                "evaluations": len(eq.role), "residual": [float(r) for r in eq.residual],
+                "tolerance": float(a["tolerance"]), "W_plus": float(a["W_plus"]),
+                "converged": bool(a["converged"])},
+            "published_equilibrium_deg": dict(PUBLISHED_EQUILIBRIUM_DEG),
+            "series_sizes": [[v, len(series[v].offset) - 1] for v in VARIABLES if v in series],
+            "fit_order": series["u"].fit_order,
+            "stability": dict(dset.stability), "control": dset.control,
+            "fits": {n: asdict(fit) for n, fit in fits.items()},
+            "published": {"source": _relative(str(pub.source)),
+                          "description": pub.description,
+                          "values": {**pub.stability, **(pub.control or {})},
+                          "modes": _mode_data(analyze(pub, analysis.settings).modes)},
+            "modes": _mode_data(analysis.modes),
+            "compare": others,
+            "runs": runs, "unused_runs": unused, "cycle_walls": cycle_walls,
+            "machine": {"cpu": _cpu(), "machine": platform.machine(),
+                        "system": platform.system(), "cpu_count": os.cpu_count()},
+        }
+    return data
 
-        def rows(names: tuple[str, ...], values: dict[str, float]) -> list[list[str]]:
-            out = []
-            for n, r in zip(names, _derivative_rows(names, values, fits, pvals)):
-                name, value, rms, se, p, ratio = r
-                row = [name, value, p, ratio, rms, se]
-                row += [f"{o[n]:+.4f}" for o in others]
-                if len(others) == 1:
-                    row.append(f"{values[n] - others[0][n]:+.4f}")
-                out.append(row)
-            return out
 
-        stab = _md_table(head, rows(STABILITY_NAMES, dset.stability))
-        ctrl = _md_table(head, rows(CONTROL_NAMES, dset.control or {}))
+def pipeline_markdown(data: dict[str, Any]) -> str:
+    """The Markdown section (without its markers) from the numbers of
+    :func:`pipeline_data` (or the JSON kept of them); opens no file.
 
-    level = settings.get("level", "?")
-    cfd = settings.get("case", {}).get("cfd", {})
+    Parameters
+    ----------
+    data
+        What :func:`pipeline_data` returned, or the same read back from JSON.
+    """
+    fits = {n: StoredFit(**{**d, "coefficients": np.asarray(d["coefficients"])})
+            for n, d in data["fits"].items()}
+    pvals = data["published"]["values"]
+    compare = data["compare"]
+    others = [o["derivatives"] for o in compare]
+    other_eq = [o["equilibrium"] for o in compare]
+    labels = [o["label"] for o in compare]
+    head = ["derivative", "this run", "published", "ratio", "fit residual (RMS)",
+            "std. error", *labels]
+    if len(compare) == 1:
+        head.append("difference")
+
+    def rows(names: tuple[str, ...], values: dict[str, float]) -> list[list[str]]:
+        out = []
+        for n, r in zip(names, _derivative_rows(names, values, fits, pvals)):
+            name, value, rms, se, p, ratio = r
+            row = [name, value, p, ratio, rms, se]
+            row += [f"{o[n]:+.4f}" for o in others]
+            if len(others) == 1:
+                row.append(f"{values[n] - others[0][n]:+.4f}")
+            out.append(row)
+        return out
+
+    stab = _md_table(head, rows(STABILITY_NAMES, data["stability"]))
+    ctrl = _md_table(head, rows(CONTROL_NAMES, data["control"] or {}))
+
+    a = data["equilibrium"]
+    res = a["residual"]
+    published_deg = data["published_equilibrium_deg"]
+    level = data["level"]
+    cfd = dict(data["cfd"])
     eq_rows = [[label, f"{math.degrees(float(a[name])):.3f}",
-                f"{PUBLISHED_EQUILIBRIUM_DEG[name]:g}",
+                f"{published_deg[name]:g}",
                 *(f"{math.degrees(o[name]):.3f}" for o in other_eq)]
                for label, name in (("αd (deg)", "alpha_d"), ("αu (deg)", "alpha_u"),
                                    ("φ̄ (deg)", "phi_bar"))]
-    labels = [label for _, label in compare]
+    runs = data["runs"]
+    cycle_walls = data["cycle_walls"]
+    unused = data["unused_runs"]
     n_runs = len(runs)
-    n_periodic = sum(r[2] for r in runs)
-    cycles = [r[1] for r in runs]
-    walls = [r[3] for r in runs]
-    not_periodic = [f"{where.get(k, k)} ({c} cycles, change {ch:.1e})"
-                    for k, c, p, _, ch in runs if not p]
-    pub_analysis = analyze(pub, analysis.settings)
-    verdict = ("stable" if all(m.stable for m in analysis.modes) else "unstable")
+    n_periodic = sum(r["periodic"] for r in runs)
+    cycles = [r["cycles"] for r in runs]
+    walls = [r["wall_s"] for r in runs]
+    not_periodic = [f"{r['where']} ({r['cycles']} cycles, change {r['change']:.1e})"
+                    for r in runs if not r["periodic"]]
+    modes = _modes(data["modes"])
+    verdict = ("stable" if all(m.stable for m in modes) else "unstable")
 
-    parts = [f"## {title}"]
-    if note:
-        parts.append(note)
+    parts = [f"## {data['title']}"]
+    if data["note"]:
+        parts.append(data["note"])
     parts += [
-        f"`{_relative(case_source)}` with `--aero {model}`"
+        f"`{data['case_source']}` with `--aero {data['aero_model']}`"
         + (f" on grid level `{level}` (`[cfd]`: "
            + ", ".join(f"{k} = {v}" for k, v in cfd.items()) + ")" if cfd else "")
-        + f". Trim from {_START_TEXT.get(str(a.get('start_from')), '?')}, "
-        f"{int(a['iterations'])} {a['method']} step(s), "
-        f"{len(hist_roles)} evaluation(s); series of "
-        + ", ".join(f"{v} {n}" for v, n in series_sizes.items())
-        + f" points about it, fit order {fit_order}.",
+        + f". Trim from {_START_TEXT.get(str(a['start_from']), '?')}, "
+        f"{a['iterations']} {a['method']} step(s), "
+        f"{a['evaluations']} evaluation(s); series of "
+        + ", ".join(f"{v} {n}" for v, n in data["series_sizes"])
+        + f" points about it, fit order {data['fit_order']}.",
         "### Equilibrium",
         _md_table(["", "this run", "published", *labels], eq_rows),
         f"Residuals X̄⁺ = {res[0]:+.2e}, Z̄⁺ + W⁺ = {res[1]:+.2e}, M̄⁺ = {res[2]:+.2e} "
-        f"(tolerance {float(a['tolerance']):g}, W⁺ = {float(a['W_plus']):.4f}); "
-        + ("converged." if bool(a["converged"]) else "**not converged**."),
+        f"(tolerance {a['tolerance']:g}, W⁺ = {a['W_plus']:.4f}); "
+        + ("converged." if a["converged"] else "**not converged**."),
         "### Derivatives",
-        f"Published: `{_relative(str(pub.source))}` ({pub.description}). Ratio = this run / published "
+        f"Published: `{data['published']['source']}` ({data['published']['description']}). "
+        "Ratio = this run / published "
         "(— where the published value is 0). Fit residual and standard error of the "
         "slope from the least-squares fit through each series.",
         "Stability derivatives (non-dimensional):",
         stab,
         "Control derivatives (per rad):",
         ctrl,
-        *(f"![{Path(fig).stem}]({fig})" for fig in figures),
+        *(f"![{Path(fig).stem}]({fig})" for fig in data["figures"]),
         "### Eigenvalues and modes",
         "Per wing beat; times in wing beats. 'Published' is the analysis of the published "
         "derivatives (docs/method.md §10: 0.074 ± 0.144i, −0.171, −0.020); each mode is set beside "
         "the nearest published one.",
         _md_table(["mode", "this run", "kind", *labels, "published", "kind"],
-                  _mode_rows(analysis, pub_analysis, tuple(other_analyses))),
+                  _mode_rows(modes, _modes(data["published"]["modes"]),
+                             tuple(_modes(o["modes"]) for o in compare))),
         f"The open-loop hover of this run is {verdict}.",
         "### Runs and time",
         f"{n_runs} evaluations, {n_periodic} periodic"
@@ -303,31 +407,91 @@ def pipeline_section(results: str | Path, *, title: str, command: str,
         + (" Not periodic at max_cycles: " + "; ".join(not_periodic) + "."
            if not_periodic else ""),
     ]
-    run_line = f"Command: `{command}`"
+    wall_s, pipeline_s, m = data["wall_s"], data["pipeline_s"], data["machine"]
+    run_line = f"Command: `{data['command']}`"
     if wall_s is not None:
         run_line += f"; wall time of the whole job {wall_s:.0f} s ({wall_s / 60:.1f} min)"
     if pipeline_s is not None:
         run_line += (f"; of it the pipeline (trim to analysis, as `derivs run` reports it) "
                      f"{pipeline_s:.0f} s ({pipeline_s / 60:.1f} min)")
-    run_line += (f"; results file created {created}; {_cpu()}, {platform.machine()} "
-                 f"{platform.system()}, {os.cpu_count()} CPUs, numba {numba_version}")
-    if load is not None:
-        run_line += f"; 1-minute load average during the job {load}"
-    if commit:
-        run_line += f"; commit {commit}"
+    run_line += (f"; results file created {data['created']}; {m['cpu']}, {m['machine']} "
+                 f"{m['system']}, {m['cpu_count']} CPUs, numba {data['numba_version']}")
+    if data["load"] is not None:
+        run_line += f"; 1-minute load average during the job {data['load']}"
+    if data["commit"]:
+        run_line += f"; commit {data['commit']}"
     parts.append(run_line + ".")
     return "\n\n".join(parts) + "\n"
 
 
+def pipeline_section(results: str | Path, *, title: str, command: str,
+                     wall_s: float | None = None, load: str | None = None,
+                     commit: str | None = None, published: str | Path | None = None,
+                     note: str = "", compare: tuple[tuple[str | Path, str], ...] = (),
+                     figures: tuple[str, ...] = (), pipeline_s: float | None = None) -> str:
+    """The Markdown section (without its markers) for a finished results file:
+    :func:`pipeline_markdown` of :func:`pipeline_data`.
+
+    Parameters
+    ----------
+    results
+        A results file written to the end by ``derivs run``.
+    title
+        The section heading.
+    command
+        The command that produced the file, as run.
+    wall_s
+        Measured wall time of the whole job, seconds.
+    load
+        The machine's load during the job, as text (:func:`load_summary`).
+    commit
+        The commit the job ran at.
+    published
+        Published derivative set; default the case's by
+        :func:`derivs.report.published_set_for`.
+    note
+        A paragraph placed under the heading.
+    compare
+        Other results files, each with a column heading: their equilibrium,
+        derivatives and eigenvalues are added to the tables (with one, also
+        the difference of the derivatives, this run minus it).
+    figures
+        Image links (relative to the document) shown after the derivatives.
+    pipeline_s
+        The pipeline's own part of ``wall_s`` (:func:`pipeline_elapsed`).
+    """
+    return pipeline_markdown(pipeline_data(
+        results, title=title, command=command, wall_s=wall_s, load=load, commit=commit,
+        published=published, note=note, compare=compare, figures=figures,
+        pipeline_s=pipeline_s))
+
+
+#: The options that feed :func:`pipeline_data` (dest, option), which
+#: ``--from-json`` takes from the kept numbers instead.
+_STUDY_OPTIONS = (("results", "RESULTS"), ("title", "--title"), ("command", "--command"),
+                  ("wall_s", "--wall-s"), ("pipeline_log", "--pipeline-log"),
+                  ("load_samples", "--load-samples"), ("commit", "--commit"),
+                  ("published", "--published"), ("compare", "--compare"),
+                  ("figure", "--figure"), ("note_file", "--note-file"))
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Command line: write the section of a results file into a document."""
+    """Command line: write the section of a results file into a document
+    (and keep its numbers beside it), or with ``--from-json`` render the
+    section again from the kept numbers."""
     p = argparse.ArgumentParser(prog="python -m tools.pipeline_doc",
                                 description=__doc__.split("\n\n")[0])
-    p.add_argument("results", help="results file of a finished derivs run")
+    p.add_argument("results", nargs="?", default=None,
+                   help="results file of a finished derivs run (not with --from-json)")
     p.add_argument("--doc", default="docs/validation.md", help="document to write into")
     p.add_argument("--section", required=True, help="marker name, e.g. pipeline-smoke")
+    p.add_argument("--from-json", action="store_true",
+                   help="render the section again from the numbers kept in "
+                   "<doc folder>/data/<doc>.<section>.json (no results file; the options "
+                   "below then come from there)")
     p.add_argument("--title", default=None, help="section heading")
-    p.add_argument("--command", required=True, help="the command that produced the file")
+    p.add_argument("--command", default=None,
+                   help="the command that produced the file (required with a results file)")
     p.add_argument("--wall-s", type=float, default=None, help="measured wall time, seconds")
     p.add_argument("--pipeline-log", default=None, help="log of the job: the pipeline's own "
                    "elapsed time is taken from its last [derivs] progress line")
@@ -342,18 +506,35 @@ def main(argv: list[str] | None = None) -> int:
                    "the document) shown after the derivatives; repeatable")
     p.add_argument("--note-file", default=None, help="paragraph(s) to put under the heading")
     args = p.parse_args(argv)
-    with open_results(args.results) as f:
-        level = read_runs_header(f).settings.get("level", "?")
-    title = args.title or f"The whole pipeline with the CFD, level {level}"
-    text = pipeline_section(
-        args.results, title=title, command=args.command, wall_s=args.wall_s,
-        load=load_summary(args.load_samples) if args.load_samples else None,
-        commit=args.commit, published=args.published,
-        note=Path(args.note_file).read_text().strip() if args.note_file else "",
-        compare=tuple((f, label) for f, label in args.compare), figures=tuple(args.figure),
-        pipeline_s=pipeline_elapsed(args.pipeline_log) if args.pipeline_log else None)
-    update_section(args.doc, args.section, text)
-    print(f"wrote section {args.section} of {args.doc}")
+    if args.from_json:
+        given = [opt for dest, opt in _STUDY_OPTIONS if getattr(args, dest) not in (None, [])]
+        if given:
+            p.error(f"--from-json renders from the numbers kept in "
+                    f"{markdown.data_path(args.doc, args.section)}; drop {', '.join(given)}")
+        try:
+            data = markdown.section_data(args.doc, args.section)
+        except FileNotFoundError as e:
+            p.error(str(e))
+    else:
+        if args.results is None:
+            p.error("give the results file of a finished derivs run, or --from-json to "
+                    "render the section from its kept numbers")
+        if args.command is None:
+            p.error("--command is required with a results file")
+        with open_results(args.results) as f:
+            level = read_runs_header(f).settings.get("level", "?")
+        title = args.title or f"The whole pipeline with the CFD, level {level}"
+        data = pipeline_data(
+            args.results, title=title, command=args.command, wall_s=args.wall_s,
+            load=load_summary(args.load_samples) if args.load_samples else None,
+            commit=args.commit, published=args.published,
+            note=Path(args.note_file).read_text().strip() if args.note_file else "",
+            compare=tuple((f, label) for f, label in args.compare),
+            figures=tuple(args.figure),
+            pipeline_s=pipeline_elapsed(args.pipeline_log) if args.pipeline_log else None)
+    text = pipeline_markdown(data)
+    kept = markdown.write_section(args.doc, args.section, text, data)
+    print(f"wrote section {args.section} of {args.doc} (numbers kept in {kept})")
     return 0
 
 
