@@ -183,3 +183,40 @@ def test_every_documented_item_is_written(written, schema):
               for kind, path, name in items
               if not (path in groups | datasets if kind == "node" else (path, name) in attrs)]
     assert not absent, "documented in docs/hdf5-schema.md but not written:\n" + "\n".join(absent)
+
+
+def test_run_files_hold_only_what_the_schema_documents(hoverfly_case, tmp_path, repo_root):
+    """Section "Run files": every group, dataset and attribute a run file
+    holds is named there (the solver's own state below /checkpoint/solver/
+    is the solver's business)."""
+    from fakes import fake_factory
+
+    from flapcfd.solver.run import run_case
+
+    case = hoverfly_case.with_values(cfd={"steps_per_cycle": 8, "level": "smoke"})
+    out = tmp_path / "run.h5"
+    run_case(case, cycles=2, out=out, progress=None, setup_factory=fake_factory())
+    text = (repo_root / "docs" / "hdf5-schema.md").read_text()
+    top = text[: text.index("\n## ")]
+    start = text.index("## Run files")
+    section = top + text[start: text.index("\n## ", start + 3)]
+    names = _tokens(section)
+    words = {w.strip("` ,") for line in section.splitlines() for w in line.split("`")[1::2]}
+    missing = []
+    with h5py.File(out, "r") as f:
+        missing += [f"/ attr {a}" for a in f.attrs if a not in names]
+
+        def visit(name, obj):
+            if name.startswith("checkpoint/solver"):
+                return
+            leaf = name.rpartition("/")[2]
+            prefix = any(n.startswith(name + "/") for n in names)  # a group named by its paths
+            if name not in names and leaf not in words and not prefix:
+                missing.append(name)
+            for a in obj.attrs:
+                if a not in names and a not in ("doc", "unit", "CLASS", "NAME", "REFERENCE_LIST",
+                                                "DIMENSION_LIST", "_Netcdf4Dimid"):
+                    missing.append(f"{name} attr {a}")
+
+        f.visititems(visit)
+    assert not missing, "not in docs/hdf5-schema.md (Run files): " + ", ".join(missing)

@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 
 from flapcfd.case import Case
-from flapcfd.config import ConfigError
+from flapcfd.io.h5 import open_h5
 from flapcfd.io.provenance import stamp
 from flapcfd.mesh.grid import Grid, Level
 
@@ -52,11 +52,9 @@ def read_grid(path: str | Path) -> Grid:
     Raises
     ------
     ConfigError
-        If the file is not a flapcfd grid.
+        If the file is missing, not HDF5 or not a flapcfd grid.
     """
-    with h5py.File(path, "r") as f:
-        if f.attrs.get("format") != GRID_FORMAT:
-            raise ConfigError(f"{path}: not a {GRID_FORMAT} file")
+    with open_h5(path, GRID_FORMAT) as f:
         nodes = np.ascontiguousarray(f["nodes"][...], dtype=np.float64)
         attrs = {k: v.item() if hasattr(v, "item") else v for k, v in f["level"].attrs.items()}
         k_wall = tuple(int(v) for v in f.attrs["k_wall"])
