@@ -136,9 +136,12 @@ def modes_section(analysis: LinearAnalysis) -> str:
             "stable" if mode.stable else "unstable",
             _opt(mode.period), _opt(_ms(mode.period_s), ".1f"),
             _opt(mode.time_to_double), _opt(mode.time_to_half), _opt(_ms(t_s), ".1f"),
+            f"{mode.damping_ratio:+.3f}", f"{mode.natural_frequency:.4f}",
+            f"{mode.natural_frequency_hz:.2f}",
         ])
     header = ["mode", "eigenvalue (1/wing beat)", "kind", "stability", "period (beats)",
-              "period (ms)", "t_double (beats)", "t_half (beats)", "t_double/half (ms)"]
+              "period (ms)", "t_double (beats)", "t_half (beats)", "t_double/half (ms)",
+              "damping ratio ζ", "ω_n (rad/beat)", "ω_n/2π (Hz)"]
     verdict = "stable" if all(m.stable for m in analysis.modes) else "UNSTABLE"
     return (_table(header, rows, f"Eigenvalues and modes (n = {n:g} Hz)")
             + f"\nThe open-loop hover is {verdict}.")

@@ -74,6 +74,23 @@ class Mode:
         return None if t is None else t / self.wingbeat_frequency_hz
 
     @property
+    def natural_frequency(self) -> float:
+        """Undamped natural frequency ω_n = |λ|, radians per wing beat."""
+        return float(abs(self.eigenvalue))
+
+    @property
+    def natural_frequency_hz(self) -> float:
+        """ω_n in Hz (cycles per second): |λ| n / 2π."""
+        return self.natural_frequency * self.wingbeat_frequency_hz / (2.0 * math.pi)
+
+    @property
+    def damping_ratio(self) -> float:
+        """ζ = −Re λ / |λ|: between 0 and 1 for a stable oscillation, negative
+        for an unstable one, ±1 for a real mode (``nan`` for λ = 0)."""
+        w = abs(self.eigenvalue)
+        return float(-self.eigenvalue.real / w) if w > 0 else math.nan
+
+    @property
     def relative(self) -> np.ndarray:
         """Eigenvector divided by its :attr:`reference` component (δθ)."""
         return self.eigenvector / self.eigenvector[self.reference]
