@@ -182,3 +182,39 @@ def test_xdmf_references_existing_datasets(tmp_path):
         w.write("c", 4.0, {"p": np.zeros(3), "u": u})
     with pytest.raises(ValueError, match="needs R_bw"):
         w.write("c", 4.0, {"p": np.zeros(cells), "u": u})
+
+
+def test_vtk_series_is_read_back_by_meshio(tmp_path):
+    """The .pvd time series and its .vtu files open in a third-party reader
+    (meshio): points, hexahedra, cell data and times as written; the HDF5
+    fields carry their description, unit and the case."""
+    import xml.etree.ElementTree as ET
+
+    meshio = pytest.importorskip("meshio")
+    nodes = fake_nodes()
+    cells = tuple(n - 1 for n in nodes.shape[:3])
+    w = FieldWriter(tmp_path / "flow", nodes, body=True, case_text='[case]\nname = "x"\n')
+    R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    origin = np.array([0.1, 0.0, -0.6])
+    rng = np.random.default_rng(3)
+    written = {}
+    for label, t in (("late", 2.5), ("early", 2.25)):
+        p, u = rng.normal(size=cells), rng.normal(size=cells + (3,))
+        written[label] = (p, u)
+        w.write(label, t, {"p": p, "u": u}, R_bw=R, origin_b=origin)
+    for pvd, body in ((w.pvd, False), (w.pvd_body, True)):
+        sets = ET.parse(pvd).getroot().find("Collection").findall("DataSet")
+        assert [float(d.get("timestep")) for d in sets] == [2.25, 2.5]
+        for d, label in zip(sets, ("early", "late")):
+            m = meshio.read(pvd.parent / d.get("file"))
+            p, u = written[label]
+            xyz = nodes @ R.T + origin if body else nodes
+            np.testing.assert_allclose(m.points, xyz.reshape(-1, 3, order="F"))
+            assert m.cells[0].type == "hexahedron" and len(m.cells[0].data) == p.size
+            np.testing.assert_allclose(np.ravel(m.cell_data["p"][0]), p.ravel(order="F"))
+            uu = u @ R.T if body else u
+            np.testing.assert_allclose(m.cell_data["u"][0], uu.reshape(-1, 3, order="F"))
+    with h5py.File(w.h5) as f:
+        assert f["snapshots/early/p"].attrs["unit"] == "rho U^2"
+        assert "wing-frame" in f["snapshots/early/u"].attrs["doc"]
+        assert "name" in f["input/case"][()].decode()

@@ -1,9 +1,12 @@
-"""Flow-field output for ParaView (XDMF + HDF5).
+"""Flow-field output: XDMF + HDF5, and VTK files every viewer opens.
 
 Flow fields go to a pair ``<prefix>.h5`` / ``<prefix>.xmf`` (and
 ``<prefix>_body.xmf`` for body axes): a structured curvilinear grid
 (XDMF ``3DSMesh``) with cell-centred pressure and velocity, one grid per
-output time in a temporal collection.
+output time in a temporal collection.  The same snapshots are written as
+VTK unstructured grids ``<prefix>_vtk/<label>.vtu`` with the time series
+``<prefix>.pvd`` (``<prefix>_body.pvd``), which ParaView, meshio and pyvista
+read (:mod:`flapcfd.io.vtk`).
 """
 
 from __future__ import annotations
@@ -18,8 +21,18 @@ import h5py
 import numpy as np
 
 from flapcfd.io.provenance import stamp
+from flapcfd.io.vtk import write_pvd, write_vtu
 
-__all__ = ["FieldWriter"]
+__all__ = ["FieldWriter", "FIELD_DOCS"]
+
+#: Description and unit of each field, on its HDF5 dataset (``doc``, ``unit``).
+FIELD_DOCS = {
+    "p": ("pressure relative to the still air far away, cell centres", "rho U^2"),
+    "u": ("absolute velocity (relative to the still air), wing-frame components, "
+          "cell centres", "U"),
+    "u_body": ("absolute velocity, body-axes components, cell centres", "U"),
+    "xyz_body": ("node coordinates in body axes (the grid moves with the wing)", "mean chord c"),
+}
 
 
 class FieldWriter:
@@ -42,22 +55,31 @@ class FieldWriter:
     body : bool
         Also write body-axes geometry and velocity (the grid moves in body
         axes, so each snapshot carries its own node coordinates).
+    case_text : str
+        The resolved case, stored in ``/input/case`` like every file's.
     """
 
-    def __init__(self, prefix: str | Path, nodes: np.ndarray, body: bool = False) -> None:
+    def __init__(self, prefix: str | Path, nodes: np.ndarray, body: bool = False,
+                 case_text: str = "") -> None:
         self.prefix = Path(prefix)
         self.h5 = self.prefix.with_name(self.prefix.name + ".h5")
         self.xmf = self.prefix.with_name(self.prefix.name + ".xmf")
         self.xmf_body = self.prefix.with_name(self.prefix.name + "_body.xmf")
+        self.pvd = self.prefix.with_name(self.prefix.name + ".pvd")
+        self.pvd_body = self.prefix.with_name(self.prefix.name + "_body.pvd")
+        self.vtk_dir = self.prefix.with_name(self.prefix.name + "_vtk")
         self.nodes = np.asarray(nodes, dtype=np.float64)
         self.body = body
         self.prefix.parent.mkdir(parents=True, exist_ok=True)
         if self._same_grid():
             return  # a resumed run adds to the snapshots it wrote before
+        for old in (*self.vtk_dir.glob("*.vtu"), self.pvd, self.pvd_body):
+            old.unlink(missing_ok=True)  # another grid's snapshots
         with h5py.File(self.h5, "w") as f:
-            stamp(f, "flapcfd-fields")
+            stamp(f, "flapcfd-fields", {"case": case_text} if case_text else None)
             f.create_dataset("grid/xyz", data=self.nodes)
             f["grid/xyz"].attrs["doc"] = "node coordinates, wing frame, units of c"
+            f["grid/xyz"].attrs["unit"] = "mean chord c"
 
     def _same_grid(self) -> bool:
         try:
@@ -106,15 +128,24 @@ class FieldWriter:
             g = snaps.create_group(label)
             g.attrs["t"] = float(t)
             g.attrs.update(attrs)
-            g.create_dataset("p", data=p)
-            g.create_dataset("u", data=u)
+            data = {"p": p, "u": u}
             if self.body:
-                g.create_dataset("xyz_body", data=self.nodes @ R_bw.T + origin_b)
-                g.create_dataset("u_body", data=u @ R_bw.T)
+                data["xyz_body"] = self.nodes @ R_bw.T + origin_b
+                data["u_body"] = u @ R_bw.T
+            for name, a in data.items():
+                ds = g.create_dataset(name, data=a)
+                ds.attrs["doc"], ds.attrs["unit"] = FIELD_DOCS[name]
             index = sorted(((float(s.attrs["t"]), name) for name, s in snaps.items()))
         self._write_xdmf(self.xmf, index, "grid/xyz", "{}/u")
+        self.vtk_dir.mkdir(exist_ok=True)
+        write_vtu(self.vtk_dir / f"{label}.vtu", self.nodes, {"p": p, "u": u})
+        write_pvd(self.pvd, [(t_, self.vtk_dir.name + f"/{name}.vtu") for t_, name in index])
         if self.body:
             self._write_xdmf(self.xmf_body, index, "{}/xyz_body", "{}/u_body")
+            write_vtu(self.vtk_dir / f"{label}_body.vtu", data["xyz_body"],
+                      {"p": p, "u": data["u_body"]})
+            write_pvd(self.pvd_body, [(t_, self.vtk_dir.name + f"/{name}_body.vtu")
+                                      for t_, name in index])
 
     def _write_xdmf(self, path: Path, index: list[tuple[float, str]], xyz: str, u: str) -> None:
         NI, NJ, NK = self.nodes.shape[:3]

@@ -508,7 +508,8 @@ class CfdRun:
                 if self.out is None:
                     raise ValueError("fields_at needs fields_out or out")
                 fields_out = self.out.with_name(self.out.stem + "_fields")
-            writer = FieldWriter(fields_out, self.setup.nodes, body=fields_body)
+            writer = FieldWriter(fields_out, self.setup.nodes, body=fields_body,
+                                 case_text=self.case.resolved_text())
             self.observers.append(FieldOutput(writer, fields_at, self.spc))
 
     # -- set-up --------------------------------------------------------------
