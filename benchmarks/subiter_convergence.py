@@ -3,6 +3,7 @@
     NUMBA_CACHE_DIR=.numba_cache .venv/bin/python benchmarks/subiter_convergence.py \
         --level smoke [--steps N] [--restart RUN.h5]
         [--set implicit_wall=false --set divergence_norm=max ...]
+        [--variant relaxation=iline,cfl=1e6 ...] [--skip N] [--history H.npz]
 
 Runs the first ``--steps`` physical steps of cases/hoverfly.toml from the
 impulsive start (or, with ``--restart``, the steps after a run file's
@@ -11,7 +12,11 @@ checkpoint, e.g. a periodic hover) with the case's [cfd] settings
 prints per step the sub-iterations and the drops reached by the residual, by
 max|∇·u| and by the L2 norm of ∇·u, and at the end their geometric means and
 worst values, the wall time and the means of C_V, C_H, C_M over the steps
-run (the cycle means for a whole cycle).
+run (the cycle means for a whole cycle).  Each ``--variant`` repeats the
+same steps from the same state with further overrides, in the same process
+(timings comparable on a noisy machine); per variant one warm-up step
+(compilation, undone) precedes the timed steps.  The per-step "rate" is
+(res/res0)^(1/n_sub), the mean residual reduction per sub-iteration.
 """
 
 from __future__ import annotations
@@ -40,13 +45,53 @@ def _value(text: str):
     return text
 
 
+def _run(setup, s, state, settings, n, quiet, history):
+    """Run ``n`` steps from ``state`` with ``settings``; per-step rows,
+    coefficients, the sub-iteration count and the wall time."""
+    if state is not None:
+        s.load_state(state)
+    s.settings = settings
+    s.sub_history = [] if history else None
+    rows, coef, hist = [], [], []
+    t0 = time.perf_counter()
+    for _ in range(n):
+        if history:
+            s.sub_history.clear()
+        info = s.step()
+        F, M = s.loads()
+        cv, ch, cm = setup.coefficients(s.t, F, M)
+        coef.append((cv, ch, cm))
+        rate = (info.res / info.res0) ** (1.0 / max(info.n_sub, 1))
+        rows.append((info.n_sub, info.res / info.res0, info.div / info.div0,
+                     info.div_l2 / info.div_l2_0, info.converged, rate))
+        if history:
+            h = np.array(s.sub_history)
+            hist.append(h / h[0])
+        if not quiet:
+            print(f"step {info.step:4d} n_sub {info.n_sub:3d} res {info.res / info.res0:.2e} "
+                  f"max-div {info.div / info.div0:.2e} L2-div {info.div_l2 / info.div_l2_0:.2e} "
+                  f"conv {int(info.converged)} rate {rate:.4f} "
+                  f"CV {cv:+.4f} CH {ch:+.4f} CM {cm:+.4f}", flush=True)
+    wall = time.perf_counter() - t0
+    return np.array(rows, dtype=float), np.array(coef), wall, hist
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", default="cases/hoverfly.toml")
     ap.add_argument("--level", default="smoke")
     ap.add_argument("--steps", type=int, default=0, help="0: one cycle")
+    ap.add_argument("--skip", type=int, default=0,
+                    help="first run this many steps with the base settings (not measured)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="SolverSettings override")
+    ap.add_argument("--variant", action="append", default=[], metavar="KEY=VALUE[,KEY=VALUE]",
+                    help="also run the same steps from the same state with these overrides "
+                    "on top of --set (repeatable); all runs in this process")
+    ap.add_argument("--history", help="write the per-sub-iteration residual and L2 div "
+                    "histories (relative to each step's first) of every run to this .npz")
+    ap.add_argument("--no-warmup", action="store_true",
+                    help="do not run (and undo) one step per variant before timing")
     ap.add_argument("--restart", help="start from this run file's checkpoint (same case "
                     "and level)")
     ap.add_argument("--quiet", action="store_true")
@@ -60,36 +105,49 @@ def main() -> None:
             raise SystemExit(f"{a.restart}: no checkpoint on level {a.level}")
         s.load_state(rec.state)
     over = dict(kv.split("=", 1) for kv in a.set)
-    s.settings = dataclasses.replace(s.settings, **{k: _value(v) for k, v in over.items()})
+    base = dataclasses.replace(s.settings, **{k: _value(v) for k, v in over.items()})
+    if a.skip:
+        s.settings = dataclasses.replace(s.settings)
+        for _ in range(a.skip):
+            s.step()
+    state = s.state()
+    variants = [("base", base)]
+    for v in a.variant:
+        kv = dict(x.split("=", 1) for x in v.split(","))
+        variants.append((v, dataclasses.replace(base, **{k: _value(x) for k, x in kv.items()})))
     n = a.steps or setup.steps_per_cycle
-    print(f"level {a.level} cells {s.shape} dt {s.dt:.4g} settings {s.settings}")
-    rows = []
-    coef = []
-    t0 = time.perf_counter()
-    for _ in range(n):
-        info = s.step()
-        F, M = s.loads()
-        cv, ch, cm = setup.coefficients(s.t, F, M)
-        coef.append((cv, ch, cm))
-        rows.append((info.n_sub, info.res / info.res0, info.div / info.div0,
-                     info.div_l2 / info.div_l2_0, info.converged))
-        if not a.quiet:
-            print(f"step {info.step:4d} n_sub {info.n_sub:3d} res {info.res / info.res0:.2e} "
-                  f"max-div {info.div / info.div0:.2e} L2-div {info.div_l2 / info.div_l2_0:.2e} "
-                  f"conv {int(info.converged)} "
-                  f"CV {cv:+.4f} CH {ch:+.4f} CM {cm:+.4f}", flush=True)
-    wall = time.perf_counter() - t0
-    r = np.array(rows, dtype=float)
-    c = np.array(coef)
-    def drop(c: int) -> str:
-        return f"{np.exp(np.log(r[:, c]).mean()):.2e} (worst {r[:, c].max():.2e})"
+    print(f"level {a.level} cells {s.shape} dt {s.dt:.4g} from step {s.step_count} "
+          f"settings {base}")
+    summary, hists = [], {}
+    for name, st in variants:
+        if not a.no_warmup:
+            s.load_state(state)
+            s.settings = dataclasses.replace(st, max_subiterations=2)
+            s.step()
+        print(f"--- {name}: {st}", flush=True)
+        r, c, wall, hist = _run(setup, s, state, st, n, a.quiet, bool(a.history))
+        for m, h in enumerate(hist):
+            hists[f"{name}|step{m}"] = h
+        nsub = r[:, 0].sum()
 
-    print(f"steps {n}: n_sub mean {r[:, 0].mean():.1f} (max {r[:, 0].max():.0f}), "
-          f"drops geo-mean: res {drop(1)}, max-div {drop(2)}, L2-div {drop(3)}; "
-          f"converged {int(r[:, 4].sum())}/{n}, wall {wall:.1f} s "
-          f"({wall / n * setup.steps_per_cycle:.1f} s per cycle)")
-    print(f"means over the steps run: CV {c[:, 0].mean():.4f} CH {c[:, 1].mean():.4f} "
-          f"CM {c[:, 2].mean():.4f}")
+        def drop(col: int) -> str:
+            return f"{np.exp(np.log(r[:, col]).mean()):.2e} (worst {r[:, col].max():.2e})"
+
+        line = (f"{name}: steps {n}: n_sub mean {r[:, 0].mean():.1f} (max {r[:, 0].max():.0f}), "
+                f"rate/sub-it geo-mean {np.exp(np.log(r[:, 5]).mean()):.4f} "
+                f"(worst {r[:, 5].max():.4f}), drops geo-mean: res {drop(1)}, "
+                f"max-div {drop(2)}, L2-div {drop(3)}; converged {int(r[:, 4].sum())}/{n}, "
+                f"wall {wall:.1f} s, {wall / n:.3f} s/step, "
+                f"{1e3 * wall / max(nsub, 1):.2f} ms/sub-it "
+                f"({wall / n * setup.steps_per_cycle:.1f} s per cycle); "
+                f"means CV {c[:, 0].mean():.4f} CH {c[:, 1].mean():.4f} CM {c[:, 2].mean():.4f}")
+        print(line, flush=True)
+        summary.append(line)
+    print("=== summary")
+    for line in summary:
+        print(line)
+    if a.history:
+        np.savez(a.history, **hists)
 
 
 if __name__ == "__main__":

@@ -35,6 +35,7 @@ from .metrics import Metrics, compute_metrics
 
 __all__ = [
     "SolverSettings", "StepInfo", "FlowSolver", "SolverDivergence", "SIDES", "OH_BOUNDARIES",
+    "RELAXATIONS",
 ]
 
 Array = npt.NDArray[np.float64]
@@ -54,8 +55,16 @@ SMALL_GRID_CELLS = 16384
 #: kernels' common arguments
 SWEEPS: dict[str, Callable[..., None]] = {
     "hyperplane": kn.lusgs_sweeps,
-    "kblocks": lambda *args: kn.lusgs_sweeps_kblocks(*args, 2),
+    "kblocks": lambda *args: kn.lusgs_sweeps_kblocks(*args, KBLOCKS),
 }
+#: pseudo-time relaxation schemes: LU-SGS (point implicit, ordering ``sweep``)
+#: or i-line symmetric Gauss–Seidel (block-tridiagonal solve along every
+#: wall-normal line, kblocks ordering; flapcfd.kernels.lines), or
+#: Jacobian-free Newton–Krylov (GMRES right-preconditioned by one sweep of
+#: ``preconditioner``)
+RELAXATIONS = ("lusgs", "iline", "gmres")
+#: span blocks of the kblocks orderings
+KBLOCKS = 2
 
 
 class SolverDivergence(RuntimeError):
@@ -110,6 +119,31 @@ class SolverSettings:
     threads : int
         Numba threads for the solver's kernels; 0 chooses: one thread below
         :data:`SMALL_GRID_CELLS` cells, numba's thread count above.
+    relaxation : str
+        Pseudo-time relaxation, one of :data:`RELAXATIONS`: ``"lusgs"``
+        (point-implicit LU-SGS in the ordering ``sweep``) or ``"iline"``
+        (the same linearisation with every i line, wall to far field,
+        solved as a block-tridiagonal system inside a symmetric
+        Gauss–Seidel over the lines, kblocks ordering, ``sweep`` ignored;
+        :mod:`flapcfd.kernels.lines`).
+        ``"gmres"``: Jacobian-free Newton–Krylov: per Newton update a
+        right-preconditioned GMRES on J δq = −R* (J v by a finite
+        difference of R*, in the norm of the convergence test), the
+        preconditioner one sweep of ``preconditioner``; every GMRES
+        iteration (one R* evaluation and one sweep) counts as a
+        sub-iteration.
+    preconditioner : str
+        With ``"gmres"``: ``"lusgs"`` or ``"iline"``.
+    krylov_dim : int
+        With ``"gmres"``: GMRES iterations per Newton update at most.
+    krylov_tol : float
+        With ``"gmres"``: a Newton update's GMRES stops at this relative
+        (preconditioned-system) residual.
+    line_refactor : int
+        With ``"iline"``: refactor the line operators every this many
+        sub-iterations (1: every one; larger keeps the factorisation of an
+        earlier iterate, refreshed at least at the first sub-iteration of
+        every step).
     """
 
     beta: float = 10.0
@@ -124,6 +158,11 @@ class SolverSettings:
     implicit_cut: bool = True
     sweep: str = "kblocks"
     threads: int = 0
+    relaxation: str = "lusgs"
+    line_refactor: int = 1
+    preconditioner: str = "lusgs"
+    krylov_dim: int = 20
+    krylov_tol: float = 0.05
 
     def __post_init__(self) -> None:
         if not self.beta > 0:
@@ -140,6 +179,15 @@ class SolverSettings:
             raise ValueError(f"omega must be >= 1 for a stable LU-SGS, got {self.omega}")
         if self.sweep not in SWEEPS:
             raise ValueError(f"sweep must be one of {sorted(SWEEPS)}, got {self.sweep!r}")
+        if self.relaxation not in RELAXATIONS:
+            raise ValueError(f"relaxation must be one of {RELAXATIONS}, got {self.relaxation!r}")
+        if self.preconditioner not in ("lusgs", "iline"):
+            raise ValueError(f"preconditioner must be 'lusgs' or 'iline', got "
+                             f"{self.preconditioner!r}")
+        if self.krylov_dim < 1:
+            raise ValueError(f"krylov_dim must be >= 1, got {self.krylov_dim}")
+        if self.line_refactor < 1:
+            raise ValueError(f"line_refactor must be >= 1, got {self.line_refactor}")
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0, got {self.threads}")
 
@@ -305,6 +353,9 @@ class FlowSolver:
         self._build_wall_blocks()
         self._j_periodic = int(bool((self._sides[2].codes == kn.PERIODIC).all()))
         self._frame_time: float | None = None
+        #: if a list, :meth:`step` appends (residual, L2 ∇·u) of every
+        #: sub-iteration's residual evaluation (convergence histories)
+        self.sub_history: list[tuple[float, float]] | None = None
 
     # ------------------------------------------------------------------ set-up
     def _build_sides(self, boundaries: dict[str, str],
@@ -389,6 +440,9 @@ class FlowSolver:
         self._dblk_work = np.zeros((4, 8))
         self._no_slot: npt.NDArray[np.int32] | None = None  # all −1, made when needed
         self._nwall_cells = len(cells)
+        self._line_work: tuple[Array, ...] | None = None  # made on first i-line sweep
+        self._line_minv: Array | None = None
+        self._line_age = -1  # sub-iterations since the line factorisation
 
     def _ghost_centroids(self, nodes: Array) -> Array:
         """Cell centroids with ghosts: periodic images (translated by the
@@ -570,8 +624,42 @@ class FlowSolver:
             self.steady = steady
         return self._res.copy()
 
-    def _sweep(self) -> None:
+    def _line_sweep(self, update: bool = True) -> None:
+        """Δq from one i-line symmetric Gauss–Seidel pass (relaxation "iline")."""
         st = self.settings
+        if st.implicit_wall or not self._nwall_cells:
+            wslot = self._wslot
+            if self._nwall_cells:
+                kn.wall_block_matrix(self._q, self._diag, *self._lam, *self._S, *self._W,
+                                     self._slot_cell, self._wf_slot, self._wf_face,
+                                     self._wf_ds, st.beta, self.nu, self._dblk)
+        else:
+            if self._no_slot is None:
+                self._no_slot = np.full(self.shape, -1, dtype=np.int32)
+            wslot = self._no_slot
+        if self._line_work is None:
+            ni, nj, nk = self.shape
+            self._line_minv = np.zeros((ni, nj, nk, 4, 4))
+            self._line_work = (np.zeros((nj, nk, 4, 4)), np.zeros((nj, 4, 4)),
+                               np.zeros((nj, 4, 4)), np.zeros((nj, 4, 8)))
+            self._line_age = -1
+        if self._line_age < 0 or self._line_age >= st.line_refactor:
+            kn.iline_factor(self._q, self._diag, wslot, self._dblk, self._S[0], self._W[0],
+                            self._lam[0], st.beta, self._line_minv, *self._line_work)
+            self._line_age = 0
+        self._line_age += 1
+        kn.iline_sweeps_kblocks(self._q, self._res, self._line_minv, self._sides[0].codes,
+                                int(st.implicit_cut), self._j_periodic * int(st.implicit_cut),
+                                *self._S, *self._W, *self._lam, st.beta, self._dq, KBLOCKS)
+        if update:
+            kn.apply_update(self._q, self._dq)
+
+    def _sweep(self, update: bool = True) -> None:
+        st = self.settings
+        if st.relaxation == "iline" or (st.relaxation == "gmres"
+                                        and st.preconditioner == "iline"):
+            self._line_sweep(update)
+            return
         if st.implicit_wall or not self._nwall_cells:
             wslot = self._wslot
             if self._nwall_cells:
@@ -586,7 +674,74 @@ class FlowSolver:
         SWEEPS[st.sweep](self._q, self._res, self._diag, wslot, self._dblk, self._sides[0].codes,
                          int(st.implicit_cut), self._j_periodic * int(st.implicit_cut), *self._S,
                          *self._W, *self._lam, st.beta, self._dq)
-        kn.apply_update(self._q, self._dq)
+        if update:
+            kn.apply_update(self._q, self._dq)
+
+    def _precondition(self, v: Array) -> Array:
+        """P⁻¹ v: one sweep on the right-hand side v (cells, 4), i.e. the
+        Δq that the sweep gives for the residual −v."""
+        P = kn.PAD
+        saved = self._res.copy()
+        self._res[...] = -v
+        self._sweep(update=False)
+        self._res[...] = saved
+        return self._dq[P:-P, P:-P, P:-P].copy()
+
+    def _newton_krylov_update(self, budget: int) -> int:
+        """One Newton update δq from GMRES(k ≤ min(krylov_dim, budget)) on
+        J δq = −R* (the residual of the current iterate in the work array),
+        right-preconditioned, in the norm of the convergence test; returns
+        the number of GMRES iterations done."""
+        st = self.settings
+        P = kn.PAD
+        qi = self._q[P:-P, P:-P, P:-P]
+        # weights of the convergence norm: r/vol, continuity over β
+        wsq = np.empty(self._res.shape)
+        wsq[...] = 1.0 / np.sqrt(self._vol)[..., None]
+        wsq[..., 0] /= st.beta
+        R0 = self._res.copy()
+        diag0 = self._diag.copy()
+        lam0 = [a.copy() for a in self._lam]
+        q0 = qi.copy()
+        b = -(wsq * R0).ravel()
+        bnorm = float(np.linalg.norm(b))
+        if bnorm == 0.0:
+            return 0
+        m = max(1, min(st.krylov_dim, budget))
+        n = b.size
+        V = np.empty((m + 1, n))
+        Z = np.empty((m, n))
+        H = np.zeros((m + 1, m))
+        V[0] = b / bnorm
+        qscale = 1.0 + float(np.sqrt(np.mean(q0 * q0)))
+        g = np.zeros(m + 1)
+        g[0] = bnorm
+        k = 0
+        for j in range(m):
+            # z = P⁻¹ S⁻¹ v_j, with the base iterate's diagonal and λ
+            self._diag[...] = diag0
+            for a, a0 in zip(self._lam, lam0):
+                a[...] = a0
+            z = self._precondition(V[j].reshape(R0.shape) / wsq)
+            Z[j] = z.ravel()
+            zn = float(np.sqrt(np.mean(z * z)))
+            eps = 1e-7 * qscale / zn if zn > 0 else 1e-7
+            qi[...] = q0 + eps * z
+            self.residual()
+            w = (wsq * (self._res - R0)).ravel() / eps
+            for i in range(j + 1):
+                H[i, j] = float(w @ V[i])
+                w -= H[i, j] * V[i]
+            H[j + 1, j] = float(np.linalg.norm(w))
+            k = j + 1
+            y, *_ = np.linalg.lstsq(H[:k + 1, :k], g[:k + 1], rcond=None)
+            est = float(np.linalg.norm(g[:k + 1] - H[:k + 1, :k] @ y))
+            if H[j + 1, j] == 0.0 or est <= st.krylov_tol * bnorm:
+                break
+            V[j + 1] = w / H[j + 1, j]
+        y, *_ = np.linalg.lstsq(H[:k + 1, :k], g[:k + 1], rcond=None)
+        qi[...] = q0 + (y @ Z[:k]).reshape(q0.shape)
+        return k
 
     def step(self) -> StepInfo:
         """Advance one physical time step (sub-iterate to convergence or to
@@ -601,16 +756,22 @@ class FlowSolver:
         n_sub = 0
         converged = False
         use_l2 = st.divergence_norm == "l2"
+        self._line_age = -1
         with self._threads():
             for m in range(st.max_subiterations + 1):
                 res, div, dl = self.residual()
+                if self.sub_history is not None:
+                    self.sub_history.append((res, dl))
                 if m == 0:
                     res0, div0, dl0 = res, div, dl
                 d, d0 = (dl, dl0) if use_l2 else (div, div0)
                 converged = (res <= st.residual_drop * res0 or res == 0.0) and (
                     d <= st.residual_drop * d0 or d == 0.0)
-                if converged or m == st.max_subiterations or not math.isfinite(res):
+                if converged or n_sub >= st.max_subiterations or not math.isfinite(res):
                     break
+                if st.relaxation == "gmres":
+                    n_sub += self._newton_krylov_update(st.max_subiterations - n_sub)
+                    continue
                 self._sweep()
                 n_sub += 1
         self._qprev[...] = self._qn

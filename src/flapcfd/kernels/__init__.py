@@ -11,7 +11,9 @@ modules are
 * :mod:`~flapcfd.kernels.sources` — frame term, BDF2 term, given sources,
   LU-SGS diagonal, residual norm;
 * :mod:`~flapcfd.kernels.lusgs` — the LU-SGS sweeps, the wall cells'
-  block diagonal and the update.
+  block diagonal and the update;
+* :mod:`~flapcfd.kernels.lines` — line-implicit (i-line) symmetric
+  Gauss–Seidel sweeps, block-tridiagonal solves.
 
 Every kernel is decorated with :data:`flapcfd.kernels._jit.kernel`, numba's
 ``njit(cache=True, fastmath={"contract"})``: fused multiply-adds allowed, no
@@ -30,14 +32,17 @@ from .flux import (
     add_jk_fluxes, face_flux, face_visc, wall_flux,
 )
 from .gradients import cell_gradients
-from .lusgs import apply_update, lusgs_sweeps, lusgs_sweeps_kblocks, wall_block_diagonal
+from .lines import block_tridiag_solve, iline_factor, iline_sweeps_kblocks
+from .lusgs import (
+    apply_update, lusgs_sweeps, lusgs_sweeps_kblocks, wall_block_diagonal, wall_block_matrix,
+)
 from .sources import add_sources
 
 __all__ = [
     "CUT", "DIRICHLET", "FARFIELD", "KIND_CODES", "PAD", "PERIODIC", "WALL",
     "ac_abs_times", "ac_eigenvalues", "ac_jac_times", "ac_outgoing_times", "add_i_fluxes",
-    "add_jk_fluxes", "add_sources", "apply_update", "cell_gradients", "cell_laplacian",
-    "face_flux", "face_visc", "fill_ghost_gradients", "fill_ghosts", "first_nonfinite",
-    "lusgs_sweeps", "lusgs_sweeps_kblocks", "wall_block_diagonal", "wall_flux", "wall_loads",
-    "wall_pressure",
+    "add_jk_fluxes", "add_sources", "apply_update", "block_tridiag_solve", "cell_gradients",
+    "cell_laplacian", "face_flux", "face_visc", "fill_ghost_gradients", "fill_ghosts",
+    "first_nonfinite", "iline_factor", "iline_sweeps_kblocks", "lusgs_sweeps", "lusgs_sweeps_kblocks",
+    "wall_block_diagonal", "wall_block_matrix", "wall_flux", "wall_loads", "wall_pressure",
 ]

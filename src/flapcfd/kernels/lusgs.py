@@ -258,8 +258,19 @@ def _invert4(a, w):
 @kernel
 def wall_block_diagonal(q, diag, lam_i, lam_j, lam_k, Si, Sj, Sk, Wi, Wj, Wk, slot_cell,
                         wf_slot, wf_face, wf_ds, beta, nu, dblk, work):
-    """Inverse 4×4 LU-SGS diagonal blocks of the wall cells (point-implicit
-    wall condition).
+    """The inverse 4×4 diagonal blocks of the wall cells: the blocks of
+    :func:`wall_block_matrix`, inverted."""
+    wall_block_matrix(q, diag, lam_i, lam_j, lam_k, Si, Sj, Sk, Wi, Wj, Wk, slot_cell,
+                      wf_slot, wf_face, wf_ds, beta, nu, dblk)
+    for s in range(slot_cell.shape[0]):
+        _invert4(dblk[s], work)
+
+
+@kernel
+def wall_block_matrix(q, diag, lam_i, lam_j, lam_k, Si, Sj, Sk, Wi, Wj, Wk, slot_cell,
+                      wf_slot, wf_face, wf_ds, beta, nu, dblk):
+    """4×4 LU-SGS diagonal blocks of the wall cells (point-implicit wall
+    condition).
 
     For a cell with a wall face w the scalar diagonal D = Σ_f λ_f counts
     that face as ½A(q_c; S_w, W_w) + λ_w (through Σ_f A_c(S_f) = 0), as if
@@ -282,8 +293,8 @@ def wall_block_diagonal(q, diag, lam_i, lam_j, lam_k, Si, Sj, Sk, Wi, Wj, Wk, sl
     wf_face : (nf, 5) int — axis, face index (a, b, c) in that axis' face
         arrays, orientation (+1: the face arrays' S points out of the cell).
     wf_ds : (nf,) — 2 (d·S_w)/|d|².
-    dblk : (ns, 4, 4) out — the inverted blocks.
-    work : (4, 8) work array.
+    dblk : (ns, 4, 4) out — the blocks (not inverted; the line solver
+        of :mod:`flapcfd.kernels.lines` takes them as they are).
     """
     ns = slot_cell.shape[0]
     for s in range(ns):
@@ -325,5 +336,3 @@ def wall_block_diagonal(q, diag, lam_i, lam_j, lam_k, Si, Sj, Sk, Wi, Wj, Wk, sl
             dblk[s, 1 + r, 1 + r] += nu * wf_ds[f] - 0.5 * ur
             for cc in range(3):
                 dblk[s, 1 + r, 1 + cc] -= 0.5 * u[r] * S[cc]
-    for s in range(ns):
-        _invert4(dblk[s], work)

@@ -1,0 +1,290 @@
+"""Line-implicit relaxation in the wall-normal (i) direction.
+
+Same first-order linearisation as :mod:`flapcfd.kernels.lusgs`:
+
+    D Δq_c + Σ_nb [½ A(q_nb; S_f, W_f) − λ_f] Δq_nb = −R*_c,
+
+D the scalar diagonal (the 4×4 wall block, not inverted, in the wall
+cells).  Here the i-neighbours are kept implicit: each (j, k) line is a
+block-tridiagonal system in i,
+
+    L_i Δq_{i−1} + D_i Δq_i + U_i Δq_{i+1} = −R*_i − Σ_{j,k nb} O_nb Δq_nb,
+
+L_i = ½A(q_{i−1}; −S_i, −W_i) − λ_i I, U_i = ½A(q_{i+1}; S_{i+1}, W_{i+1})
+− λ_{i+1} I, solved exactly by the block Thomas algorithm (4×4 blocks,
+Gauss–Jordan inversion of the pivots, :func:`iline_factor`, once per
+sub-iteration or lagged; the sweeps apply L_i and U_i matrix-free).  The j and k neighbours enter the
+right-hand side with their latest values: a symmetric line Gauss–Seidel
+(forward over the lines, then backward, from Δq = 0), the line-relaxation
+scheme of INS3D (Rogers & Kwak).  With one forward and one backward pass
+this is (D̃ + L)D̃⁻¹(D̃ + U)Δq = −R*, D̃ the line blocks, the LU-SGS form
+with the line operator as its diagonal.
+
+Orderings as in ``lusgs_sweeps_kblocks``: the span is cut into
+``nblocks`` blocks swept concurrently, the k-coupling across block ends
+dropped; within a block the lines run j-major.  The mirror line across the
+cut (i = 0 faces coded CUT) and the periodic j neighbour are taken with
+their latest values when they come earlier in the sweep (forward: the
+cells j ≥ nj/2 at the cut, j = nj − 1 across the period; backward: all).
+Ghost cells otherwise have Δq = 0.
+"""
+
+from __future__ import annotations
+
+from numba import prange
+
+from ._jit import kernel
+from .codes import CUT
+from .flux import PAD, ac_jac_times
+from .lusgs import _invert4
+
+
+@kernel(inline="always")
+def _od(q, dq, Iq, Jq, Kq, Id, Jd, Kd, sx, sy, sz, w, lam, beta):
+    """[½ A(q[Iq,Jq,Kq]; S, W) − λ] Δq[Id,Jd,Kd]."""
+    d0, d1, d2, d3 = dq[Id, Jd, Kd, 0], dq[Id, Jd, Kd, 1], dq[Id, Jd, Kd, 2], dq[Id, Jd, Kd, 3]
+    a0, a1, a2, a3 = ac_jac_times(q[Iq, Jq, Kq, 0], q[Iq, Jq, Kq, 1], q[Iq, Jq, Kq, 2],
+                                  q[Iq, Jq, Kq, 3], sx, sy, sz, w, beta, d0, d1, d2, d3)
+    return 0.5 * a0 - lam * d0, 0.5 * a1 - lam * d1, 0.5 * a2 - lam * d2, 0.5 * a3 - lam * d3
+
+
+@kernel(inline="always")
+def _offdiag_block(q, I, J, K, sx, sy, sz, w, lam, beta, out):
+    """out = ½ A(q[I,J,K]; S, W) − λ I as a 4×4 matrix."""
+    ux, uy, uz = q[I, J, K, 1], q[I, J, K, 2], q[I, J, K, 3]
+    ur = ux * sx + uy * sy + uz * sz - w
+    out[0, 0] = -lam
+    out[0, 1] = 0.5 * beta * sx
+    out[0, 2] = 0.5 * beta * sy
+    out[0, 3] = 0.5 * beta * sz
+    out[1, 0] = 0.5 * sx
+    out[1, 1] = 0.5 * (ur + ux * sx) - lam
+    out[1, 2] = 0.5 * ux * sy
+    out[1, 3] = 0.5 * ux * sz
+    out[2, 0] = 0.5 * sy
+    out[2, 1] = 0.5 * uy * sx
+    out[2, 2] = 0.5 * (ur + uy * sy) - lam
+    out[2, 3] = 0.5 * uy * sz
+    out[3, 0] = 0.5 * sz
+    out[3, 1] = 0.5 * uz * sx
+    out[3, 2] = 0.5 * uz * sy
+    out[3, 3] = 0.5 * (ur + uz * sz) - lam
+
+
+@kernel(inline="always")
+def _line_rhs(q, res, dq, Sj, Sk, Wi, Wj, Wk, Si, lam_i, lam_j, lam_k, beta, i, j, k, fwd, k0,
+              k1, cut0, cut_implicit, j_periodic):
+    """−R*_c − Σ over the j, k (and cut-mirror) neighbours with their
+    latest Δq (see the module doc for which ones in which sweep)."""
+    nj, nk = res.shape[1], res.shape[2]
+    I, J, K = i + PAD, j + PAD, k + PAD
+    o0 = o1 = o2 = o3 = 0.0
+    # j − 1
+    if j > 0:
+        a = _od(q, dq, I, J - 1, K, I, J - 1, K, -Sj[i, j, k, 0], -Sj[i, j, k, 1],
+                -Sj[i, j, k, 2], -Wj[i, j, k], lam_j[i, j, k], beta)
+        o0 += a[0]
+        o1 += a[1]
+        o2 += a[2]
+        o3 += a[3]
+    elif j_periodic and not fwd:
+        a = _od(q, dq, I, J - 1, K, I, nj - 1 + PAD, K, -Sj[i, 0, k, 0], -Sj[i, 0, k, 1],
+                -Sj[i, 0, k, 2], -Wj[i, 0, k], lam_j[i, 0, k], beta)
+        o0 += a[0]
+        o1 += a[1]
+        o2 += a[2]
+        o3 += a[3]
+    # j + 1
+    if j < nj - 1:
+        if not fwd:
+            a = _od(q, dq, I, J + 1, K, I, J + 1, K, Sj[i, j + 1, k, 0], Sj[i, j + 1, k, 1],
+                    Sj[i, j + 1, k, 2], Wj[i, j + 1, k], lam_j[i, j + 1, k], beta)
+            o0 += a[0]
+            o1 += a[1]
+            o2 += a[2]
+            o3 += a[3]
+    elif j_periodic:
+        # the periodic partner j = 0: updated earlier in the forward sweep,
+        # its forward value in the backward one
+        a = _od(q, dq, I, J + 1, K, I, PAD, K, Sj[i, nj, k, 0], Sj[i, nj, k, 1],
+                Sj[i, nj, k, 2], Wj[i, nj, k], lam_j[i, nj, k], beta)
+        o0 += a[0]
+        o1 += a[1]
+        o2 += a[2]
+        o3 += a[3]
+    # k − 1 (inside the block; the physical boundary's ghost has Δq = 0)
+    if k > k0:
+        a = _od(q, dq, I, J, K - 1, I, J, K - 1, -Sk[i, j, k, 0], -Sk[i, j, k, 1],
+                -Sk[i, j, k, 2], -Wk[i, j, k], lam_k[i, j, k], beta)
+        o0 += a[0]
+        o1 += a[1]
+        o2 += a[2]
+        o3 += a[3]
+    # k + 1
+    if not fwd and k < k1 - 1:
+        a = _od(q, dq, I, J, K + 1, I, J, K + 1, Sk[i, j, k + 1, 0], Sk[i, j, k + 1, 1],
+                Sk[i, j, k + 1, 2], Wk[i, j, k + 1], lam_k[i, j, k + 1], beta)
+        o0 += a[0]
+        o1 += a[1]
+        o2 += a[2]
+        o3 += a[3]
+    # the mirror cell across the cut (i = 0 face)
+    if cut_implicit and i == 0 and cut0[j, k] == CUT and (not fwd or 2 * j >= nj):
+        a = _od(q, dq, PAD - 1, J, K, PAD, nj - 1 - j + PAD, K, -Si[0, j, k, 0],
+                -Si[0, j, k, 1], -Si[0, j, k, 2], -Wi[0, j, k], lam_i[0, j, k], beta)
+        o0 += a[0]
+        o1 += a[1]
+        o2 += a[2]
+        o3 += a[3]
+    return (-res[i, j, k, 0] - o0, -res[i, j, k, 1] - o1, -res[i, j, k, 2] - o2,
+            -res[i, j, k, 3] - o3)
+
+
+@kernel(parallel=True)
+def iline_factor(q, diag, wslot, wblk, Si, Wi, lam_i, beta, Minv, Cw, M, B, W8):
+    """Factor the i-line block-tridiagonal operators: the inverse pivots
+
+        Minv_i = (D_i − L_i Minv_{i−1} U_{i−1})⁻¹
+
+    of every cell, (ni, nj, nk, 4, 4), for :func:`iline_sweeps_kblocks`.
+    Work: Cw (nj, nk, 4, 4) (Minv_{i−1} U_{i−1} of the previous row),
+    M, B (nj, 4, 4), W8 (nj, 4, 8)."""
+    ni, nj, nk = diag.shape[0], diag.shape[1], diag.shape[2]
+    for j in prange(nj):
+        J = j + PAD
+        Mj, Bj, Wj8 = M[j], B[j], W8[j]
+        for i in range(ni):
+            I = i + PAD
+            for k in range(nk):
+                K = k + PAD
+                s = wslot[i, j, k]
+                if s >= 0:
+                    for a in range(4):
+                        for c in range(4):
+                            Mj[a, c] = wblk[s, a, c]
+                else:
+                    for a in range(4):
+                        for c in range(4):
+                            Mj[a, c] = 0.0
+                    Mj[0, 0] = diag[i, j, k, 0]
+                    d1 = diag[i, j, k, 1]
+                    Mj[1, 1] = d1
+                    Mj[2, 2] = d1
+                    Mj[3, 3] = d1
+                if i > 0:
+                    _offdiag_block(q, I - 1, J, K, -Si[i, j, k, 0], -Si[i, j, k, 1],
+                                   -Si[i, j, k, 2], -Wi[i, j, k], lam_i[i, j, k], beta, Bj)
+                    for a in range(4):
+                        for c in range(4):
+                            acc = Mj[a, c]
+                            for m in range(4):
+                                acc -= Bj[a, m] * Cw[j, k, m, c]
+                            Mj[a, c] = acc
+                _invert4(Mj, Wj8)
+                for a in range(4):
+                    for c in range(4):
+                        Minv[i, j, k, a, c] = Mj[a, c]
+                if i < ni - 1:
+                    _offdiag_block(q, I + 1, J, K, Si[i + 1, j, k, 0], Si[i + 1, j, k, 1],
+                                   Si[i + 1, j, k, 2], Wi[i + 1, j, k], lam_i[i + 1, j, k],
+                                   beta, Bj)
+                    for a in range(4):
+                        for c in range(4):
+                            acc = 0.0
+                            for m in range(4):
+                                acc += Mj[a, m] * Bj[m, c]
+                            Cw[j, k, a, c] = acc
+
+
+@kernel(inline="always")
+def _solve_line(q, res, Minv, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, dq, j, k, fwd,
+                k0, k1, cut0, cut_implicit, j_periodic):
+    """Block Thomas solve of line (j, k) with the factored pivots ``Minv``;
+    L_i r and U_i x matrix-free.  The forward elimination's r_i is kept in
+    the line's own Δq (no other line reads it meanwhile)."""
+    ni = res.shape[0]
+    J, K = j + PAD, k + PAD
+    for i in range(ni):
+        I = i + PAD
+        b0, b1, b2, b3 = _line_rhs(q, res, dq, Sj, Sk, Wi, Wj, Wk, Si, lam_i, lam_j, lam_k,
+                                   beta, i, j, k, fwd, k0, k1, cut0, cut_implicit, j_periodic)
+        if i > 0:
+            a = _od(q, dq, I - 1, J, K, I - 1, J, K, -Si[i, j, k, 0], -Si[i, j, k, 1],
+                    -Si[i, j, k, 2], -Wi[i, j, k], lam_i[i, j, k], beta)
+            b0 -= a[0]
+            b1 -= a[1]
+            b2 -= a[2]
+            b3 -= a[3]
+        for c in range(4):
+            dq[I, J, K, c] = (Minv[i, j, k, c, 0] * b0 + Minv[i, j, k, c, 1] * b1
+                              + Minv[i, j, k, c, 2] * b2 + Minv[i, j, k, c, 3] * b3)
+    for i in range(ni - 2, -1, -1):
+        I = i + PAD
+        a = _od(q, dq, I + 1, J, K, I + 1, J, K, Si[i + 1, j, k, 0], Si[i + 1, j, k, 1],
+                Si[i + 1, j, k, 2], Wi[i + 1, j, k], lam_i[i + 1, j, k], beta)
+        for c in range(4):
+            dq[I, J, K, c] -= (Minv[i, j, k, c, 0] * a[0] + Minv[i, j, k, c, 1] * a[1]
+                               + Minv[i, j, k, c, 2] * a[2] + Minv[i, j, k, c, 3] * a[3])
+
+
+@kernel(parallel=True)
+def iline_sweeps_kblocks(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
+                         lam_i, lam_j, lam_k, beta, dq, nblocks):
+    """Δq (padded, ghosts must be zero) from one forward and one backward
+    symmetric line Gauss–Seidel pass with the i lines solved exactly
+    (pivots ``Minv`` from :func:`iline_factor`).  The result depends on
+    ``nblocks``, not on the number of threads."""
+    nj, nk = res.shape[1], res.shape[2]
+    for b in prange(nblocks):
+        k0, k1 = b * nk // nblocks, (b + 1) * nk // nblocks
+        for j in range(nj):
+            for k in range(k0, k1):
+                _solve_line(q, res, Minv, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, dq,
+                            j, k, True, k0, k1, cut0, cut_implicit, j_periodic)
+    for b in prange(nblocks):
+        k0, k1 = b * nk // nblocks, (b + 1) * nk // nblocks
+        for j in range(nj - 1, -1, -1):
+            for k in range(k1 - 1, k0 - 1, -1):
+                _solve_line(q, res, Minv, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, dq,
+                            j, k, False, k0, k1, cut0, cut_implicit, j_periodic)
+
+
+@kernel
+def block_tridiag_solve(L, D, U, rhs, x, C, r, M, W8):
+    """Block Thomas solve of L_i x_{i−1} + D_i x_i + U_i x_{i+1} = rhs_i
+    (L, D, U (n, 4, 4), rhs, x (n, 4); L_0 and U_{n−1} ignored), with the
+    elimination of :func:`_solve_line` (for tests)."""
+    n = D.shape[0]
+    for i in range(n):
+        b = [rhs[i, 0], rhs[i, 1], rhs[i, 2], rhs[i, 3]]
+        for a in range(4):
+            for c in range(4):
+                M[a, c] = D[i, a, c]
+        if i > 0:
+            for a in range(4):
+                for c in range(4):
+                    acc = M[a, c]
+                    for m in range(4):
+                        acc -= L[i, a, m] * C[i - 1, m, c]
+                    M[a, c] = acc
+            for a in range(4):
+                acc = b[a]
+                for m in range(4):
+                    acc -= L[i, a, m] * r[i - 1, m]
+                b[a] = acc
+        _invert4(M, W8)
+        for a in range(4):
+            r[i, a] = M[a, 0] * b[0] + M[a, 1] * b[1] + M[a, 2] * b[2] + M[a, 3] * b[3]
+        if i < n - 1:
+            for a in range(4):
+                for c in range(4):
+                    acc = 0.0
+                    for m in range(4):
+                        acc += M[a, m] * U[i, m, c]
+                    C[i, a, c] = acc
+    for a in range(4):
+        x[n - 1, a] = r[n - 1, a]
+    for i in range(n - 2, -1, -1):
+        for a in range(4):
+            x[i, a] = r[i, a] - (C[i, a, 0] * x[i + 1, 0] + C[i, a, 1] * x[i + 1, 1]
+                                 + C[i, a, 2] * x[i + 1, 2] + C[i, a, 3] * x[i + 1, 3])
