@@ -82,7 +82,8 @@ def main() -> None:
     ap.add_argument("--level", default="smoke")
     ap.add_argument("--steps", type=int, default=0, help="0: one cycle")
     ap.add_argument("--skip", type=int, default=0,
-                    help="first run this many steps with the base settings (not measured)")
+                    help="first run this many steps with the --set settings (not measured), so that "
+                    "the measured steps start from a converged step")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="SolverSettings override")
     ap.add_argument("--variant", action="append", default=[], metavar="KEY=VALUE[,KEY=VALUE]",
@@ -107,7 +108,7 @@ def main() -> None:
     over = dict(kv.split("=", 1) for kv in a.set)
     base = dataclasses.replace(s.settings, **{k: _value(v) for k, v in over.items()})
     if a.skip:
-        s.settings = dataclasses.replace(s.settings)
+        s.settings = base
         for _ in range(a.skip):
             s.step()
     state = s.state()
@@ -130,7 +131,7 @@ def main() -> None:
             hists[f"{name}|step{m}"] = h
         nsub = r[:, 0].sum()
 
-        def drop(col: int) -> str:
+        def drop(col: int, r: np.ndarray = r) -> str:
             return f"{np.exp(np.log(r[:, col]).mean()):.2e} (worst {r[:, col].max():.2e})"
 
         line = (f"{name}: steps {n}: n_sub mean {r[:, 0].mean():.1f} (max {r[:, 0].max():.0f}), "

@@ -600,3 +600,118 @@ def test_cut_and_periodic_coupling_is_one_lusgs_in_both_orderings(oh_grid, hover
     assert s._j_periodic == 1
     assert np.abs(out["hyperplane", 1] - out["kblocks", 1]).max() <= 1e-12 * scale
     assert np.abs(out["kblocks", 1] - out["kblocks", 0]).max() > 1e-3 * scale
+
+
+# --------------------------------------------------------------------------- line relaxation
+def test_block_tridiagonal_solve_matches_dense_solve():
+    """The block Thomas elimination of kernels.lines (4×4 blocks, pivots
+    inverted by Gauss–Jordan) solves a random block-tridiagonal system."""
+    rng = np.random.default_rng(3)
+    n = 9
+    L, D, U = (rng.standard_normal((n, 4, 4)) for _ in range(3))
+    D += 5.0 * np.eye(4)
+    b = rng.standard_normal((n, 4))
+    A = np.zeros((4 * n, 4 * n))
+    for i in range(n):
+        A[4 * i:4 * i + 4, 4 * i:4 * i + 4] = D[i]
+        if i > 0:
+            A[4 * i:4 * i + 4, 4 * i - 4:4 * i] = L[i]
+        if i < n - 1:
+            A[4 * i:4 * i + 4, 4 * i + 4:4 * i + 8] = U[i]
+    x = np.zeros((n, 4))
+    kn.block_tridiag_solve(L, D, U, b, x, np.zeros((n, 4, 4)), np.zeros((n, 4)),
+                           np.zeros((4, 4)), np.zeros((4, 8)))
+    np.testing.assert_allclose(x.ravel(), np.linalg.solve(A, b.ravel()), rtol=0, atol=1e-12)
+
+
+def test_iline_pivots_solve_the_line_systems_exactly(oh_grid, hoverfly_motion):
+    """With the j and k couplings switched off (zero S, W, λ on the j and k
+    faces passed to the sweeps) one i-line pass is the exact solve of every
+    line's block-tridiagonal system [L_i, D_i, U_i], L_i = ½A(q_{i−1};
+    −S_i, −W_i) − λ_i I, U_i = ½A(q_{i+1}; S_{i+1}, W_{i+1}) − λ_{i+1} I,
+    built here in numpy (the wall block at i = 0 of the wall lines)."""
+    nodes, k_wall = oh_grid
+    s = FlowSolver(nodes, k_wall, hoverfly_motion, 400.0, 0.05)
+    rng = np.random.default_rng(2)
+    s.set_flow(0.2 * rng.standard_normal(s.shape), 0.5 * rng.standard_normal(s.shape + (3,)))
+    s._set_frame(0.2)
+    s.residual()
+    beta = s.settings.beta
+    kn.wall_block_matrix(s._q, s._diag, *s._lam, *s._S, *s._W, s._slot_cell, s._wf_slot,
+                         s._wf_face, s._wf_ds, beta, s.nu, s._dblk)
+    ni, nj, nk = s.shape
+    minv = np.zeros((ni, nj, nk, 4, 4))
+    kn.iline_factor(s._q, s._diag, s._wslot, s._dblk, s._S[0], s._W[0], s._lam[0], beta, minv,
+                    np.zeros((nj, nk, 4, 4)), np.zeros((nj, 4, 4)), np.zeros((nj, 4, 4)),
+                    np.zeros((nj, 4, 8)))
+    dq = np.zeros_like(s._dq)
+    Sj, Sk = np.zeros_like(s._S[1]), np.zeros_like(s._S[2])
+    Wj, Wk = np.zeros_like(s._W[1]), np.zeros_like(s._W[2])
+    lj, lk = np.zeros_like(s._lam[1]), np.zeros_like(s._lam[2])
+    kn.iline_sweeps_kblocks(s._q, s._res, minv, s._sides[0].codes, 0, 0, s._S[0], Sj, Sk,
+                            s._W[0], Wj, Wk, s._lam[0], lj, lk, beta, dq, 2)
+    P = kn.PAD
+    q = s._q[P:-P, P:-P, P:-P]
+    Si, Wi, li = s._S[0], s._W[0], s._lam[0]
+
+    def blk(qc, S, w, lam):
+        u = qc[1:]
+        m = np.zeros((4, 4))
+        m[0, 1:] = beta * S
+        m[1:, 0] = S
+        m[1:, 1:] = (u @ S - w) * np.eye(3) + np.outer(u, S)
+        return 0.5 * m - lam * np.eye(4)
+
+    checked_wall = False
+    for j, k in ((0, 0), (5, 4), (nj - 1, nk - 1), (nj // 2, k_wall[0])):
+        A = np.zeros((4 * ni, 4 * ni))
+        for i in range(ni):
+            d = s._diag[i, j, k]
+            A[4 * i:4 * i + 4, 4 * i:4 * i + 4] = np.diag([d[0], d[1], d[1], d[1]])
+            if s._wslot[i, j, k] >= 0:
+                A[4 * i:4 * i + 4, 4 * i:4 * i + 4] = s._dblk[s._wslot[i, j, k]]
+                checked_wall = True
+            if i > 0:
+                A[4 * i:4 * i + 4, 4 * i - 4:4 * i] = blk(q[i - 1, j, k], -Si[i, j, k],
+                                                          -Wi[i, j, k], li[i, j, k])
+            if i < ni - 1:
+                A[4 * i:4 * i + 4, 4 * i + 4:4 * i + 8] = blk(q[i + 1, j, k], Si[i + 1, j, k],
+                                                              Wi[i + 1, j, k], li[i + 1, j, k])
+        ref = np.linalg.solve(A, -s._res[:, j, k].ravel())
+        got = dq[P:-P, P:-P, P:-P][:, j, k].ravel()
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+    assert checked_wall
+
+
+@pytest.mark.parametrize("relaxation", ["iline", "gmres"])
+def test_iline_and_newton_krylov_converge_the_steady_mms_like_lusgs(relaxation):
+    """The i-line scheme and the Newton–Krylov iteration converge the
+    steady manufactured problem to the LU-SGS solution (10⁻⁹ drop)."""
+    motion = SteadyMotion()
+    ms = Manufactured(motion, 1.0 / 20.0)
+    out = {}
+    for relax in ("lusgs", relaxation):
+        st = SolverSettings(beta=5.0, max_subiterations=2000, residual_drop=1e-9, cfl=1e6,
+                            relaxation=relax)
+        s = FlowSolver(warped_box(8), None, motion, 20.0, np.inf, st, boundaries=ALL_DIRICHLET,
+                       dirichlet=ms.exact, source=ms.source)
+        info = s.step()
+        assert info.converged, (relax, info)
+        out[relax] = (info.n_sub, s.fields())
+    a, b = out["lusgs"][1], out[relaxation][1]
+    np.testing.assert_allclose(b["p"], a["p"], rtol=0, atol=1e-7)
+    np.testing.assert_allclose(b["u"], a["u"], rtol=0, atol=1e-7)
+    assert out[relaxation][0] < out["lusgs"][0], {k: v[0] for k, v in out.items()}
+
+
+def test_iline_lowers_the_residual_on_the_flapping_wing(oh_grid, hoverfly_motion):
+    """In a fixed number of sub-iterations the i-line scheme reaches a lower
+    residual than LU-SGS on the O-H wing grid (wall block, cut, periodic j)."""
+    nodes, k_wall = oh_grid
+    out = {}
+    for relax in ("lusgs", "iline"):
+        st = SolverSettings(max_subiterations=15, residual_drop=1e-12, relaxation=relax)
+        s = FlowSolver(nodes, k_wall, hoverfly_motion, 400.0, 0.1, st)
+        infos = [s.step() for _ in range(4)]
+        out[relax] = [i.res / i.res0 for i in infos]
+    assert all(a < b for a, b in zip(out["iline"], out["lusgs"])), out

@@ -109,6 +109,11 @@ class SolverSettings:
         wall cell holding the wall flux's true dependence on the cell
         (:func:`flapcfd.kernels.wall_block_diagonal`); else the scalar
         diagonal everywhere, the wall ghosts treated as frozen neighbours.
+    implicit_farfield : bool
+        Far-field cells take a 4×4 block diagonal holding their ghosts'
+        dependence on them, Δq_g = P₊ Δq_c (the outgoing characteristics,
+        :func:`flapcfd.kernels.farfield_block_add`); else their ghosts are
+        frozen in the implicit operator (Δq_g = 0, as if Dirichlet).
     implicit_cut : bool
         Couple the mirror cells across the cut, and the cells across a
         periodic j axis, in the LU-SGS sweeps (else those ghosts are frozen
@@ -139,6 +144,19 @@ class SolverSettings:
     krylov_tol : float
         With ``"gmres"``: a Newton update's GMRES stops at this relative
         (preconditioned-system) residual.
+    coarse_every : int
+        Two-level iteration: every this many sub-iterations one is a
+        coarse-space correction instead of a sweep (0: never): the residual
+        summed over index-space box aggregates of ``coarse_agg``³ cells,
+        solved with the Galerkin coarse operator of the sweeps' implicit
+        operator (:func:`flapcfd.kernels.coarse_operator`, sparse LU,
+        rebuilt at the first sub-iteration of every step), prolonged
+        piecewise constant.
+    coarse_agg : int
+        Aggregate size per index direction of the coarse space.
+    coarse_theta : float
+        Factor on the first-order dissipation λ in the coarse operator (1:
+        the Galerkin product of the sweeps' operator).
     line_refactor : int
         With ``"iline"``: refactor the line operators every this many
         sub-iterations (1: every one; larger keeps the factorisation of an
@@ -156,6 +174,7 @@ class SolverSettings:
     wall_viscous_pressure: bool = True
     implicit_wall: bool = True
     implicit_cut: bool = True
+    implicit_farfield: bool = False
     sweep: str = "kblocks"
     threads: int = 0
     relaxation: str = "lusgs"
@@ -163,6 +182,9 @@ class SolverSettings:
     preconditioner: str = "lusgs"
     krylov_dim: int = 20
     krylov_tol: float = 0.05
+    coarse_every: int = 0
+    coarse_agg: int = 4
+    coarse_theta: float = 1.0
 
     def __post_init__(self) -> None:
         if not self.beta > 0:
@@ -186,6 +208,8 @@ class SolverSettings:
                              f"{self.preconditioner!r}")
         if self.krylov_dim < 1:
             raise ValueError(f"krylov_dim must be >= 1, got {self.krylov_dim}")
+        if self.coarse_every < 0 or self.coarse_agg < 1:
+            raise ValueError("coarse_every must be >= 0 and coarse_agg >= 1")
         if self.line_refactor < 1:
             raise ValueError(f"line_refactor must be >= 1, got {self.line_refactor}")
         if self.threads < 0:
@@ -429,6 +453,8 @@ class FlowSolver:
                 slots.append(int(self._wslot[i, j, k]))
                 faces.append([ax, *face, 1 if hi else -1])
                 ds.append(2.0 * float(d @ s_out) / float(d @ d))
+        self._ff_tables: tuple[Any, ...] | None = None  # made when implicit_farfield is used
+        self._wall_lists = (list(cells), list(faces), list(slots), list(ds))
         ns = max(len(cells), 1)
         self._slot_cell = np.zeros((ns, 3), dtype=np.int64)
         if cells:
@@ -624,19 +650,79 @@ class FlowSolver:
             self.steady = steady
         return self._res.copy()
 
-    def _line_sweep(self, update: bool = True) -> None:
+    def _farfield_tables(self) -> tuple[Any, ...]:
+        """Block tables with the far-field cells added (implicit_farfield):
+        (wslot, slot_cell, wf_slot, wf_face, wf_ds, ff_slot, ff_face, ff_nrm,
+        ff_xf, dblk)."""
+        if self._ff_tables is not None:
+            return self._ff_tables
+        cells, faces, slots, ds = (list(x) for x in self._wall_lists)
+        wslot = self._wslot.copy()
+        fslot, fface, fnrm, fxf = [], [], [], []
+        for side in self._sides:
+            ax, hi = side.axis, side.hi
+            n = self.shape[ax]
+            for a, b in zip(*np.nonzero(side.codes == kn.FARFIELD)):
+                cell = [int(a), int(b)]
+                cell.insert(ax, n - 1 if hi else 0)
+                face = [int(a), int(b)]
+                face.insert(ax, n if hi else 0)
+                i, j, k = cell
+                if wslot[i, j, k] < 0:
+                    wslot[i, j, k] = len(cells)
+                    cells.append((i, j, k))
+                fslot.append(int(wslot[i, j, k]))
+                fface.append([ax, *face, 1 if hi else -1])
+                fnrm.append(side.nrm[a, b])
+                fxf.append(side.xf[a, b])
+        ns = max(len(cells), 1)
+        slot_cell = np.zeros((ns, 3), dtype=np.int64)
+        if cells:
+            slot_cell[:] = cells
+        self._ff_tables = (
+            wslot, slot_cell, np.array(slots, dtype=np.int64),
+            np.array(faces, dtype=np.int64).reshape(-1, 5), np.array(ds, dtype=np.float64),
+            np.array(fslot, dtype=np.int64), np.array(fface, dtype=np.int64).reshape(-1, 5),
+            np.array(fnrm, dtype=np.float64).reshape(-1, 3),
+            np.array(fxf, dtype=np.float64).reshape(-1, 3), np.zeros((ns, 4, 4)))
+        return self._ff_tables
+
+    def _blocks(self, invert: bool) -> tuple[npt.NDArray[np.int32], Array]:
+        """(wslot, blocks) of the cells with a block diagonal for the
+        current iterate: wall cells (implicit_wall), far-field cells
+        (implicit_farfield); the blocks inverted if ``invert``."""
+        st = self.settings
+        if st.implicit_farfield:
+            (wslot, slot_cell, wf_slot, wf_face, wf_ds, ff_slot, ff_face, ff_nrm, ff_xf,
+             dblk) = self._farfield_tables()
+            if not st.implicit_wall:
+                wf_slot = wf_slot[:0]
+            kn.wall_block_matrix(self._q, self._diag, *self._lam, *self._S, *self._W,
+                                 slot_cell, wf_slot, wf_face, wf_ds, st.beta, self.nu, dblk)
+            kn.farfield_block_add(self._q, *self._lam, *self._S, *self._W, slot_cell, ff_slot,
+                                  ff_face, ff_nrm, ff_xf, self._V, self._Om, st.beta, dblk)
+            if invert:
+                kn.invert_blocks(dblk, self._dblk_work)
+            return wslot, dblk
+        if st.implicit_wall or not self._nwall_cells:
+            if self._nwall_cells:
+                if invert:
+                    kn.wall_block_diagonal(self._q, self._diag, *self._lam, *self._S, *self._W,
+                                           self._slot_cell, self._wf_slot, self._wf_face,
+                                           self._wf_ds, st.beta, self.nu, self._dblk,
+                                           self._dblk_work)
+                else:
+                    kn.wall_block_matrix(self._q, self._diag, *self._lam, *self._S, *self._W,
+                                         self._slot_cell, self._wf_slot, self._wf_face,
+                                         self._wf_ds, st.beta, self.nu, self._dblk)
+            return self._wslot, self._dblk
+        if self._no_slot is None:
+            self._no_slot = np.full(self.shape, -1, dtype=np.int32)
+        return self._no_slot, self._dblk
+
+    def _line_sweep(self, update: bool = True, rhs: Array | None = None) -> None:
         """Δq from one i-line symmetric Gauss–Seidel pass (relaxation "iline")."""
         st = self.settings
-        if st.implicit_wall or not self._nwall_cells:
-            wslot = self._wslot
-            if self._nwall_cells:
-                kn.wall_block_matrix(self._q, self._diag, *self._lam, *self._S, *self._W,
-                                     self._slot_cell, self._wf_slot, self._wf_face,
-                                     self._wf_ds, st.beta, self.nu, self._dblk)
-        else:
-            if self._no_slot is None:
-                self._no_slot = np.full(self.shape, -1, dtype=np.int32)
-            wslot = self._no_slot
         if self._line_work is None:
             ni, nj, nk = self.shape
             self._line_minv = np.zeros((ni, nj, nk, 4, 4))
@@ -644,48 +730,89 @@ class FlowSolver:
                                np.zeros((nj, 4, 4)), np.zeros((nj, 4, 8)))
             self._line_age = -1
         if self._line_age < 0 or self._line_age >= st.line_refactor:
-            kn.iline_factor(self._q, self._diag, wslot, self._dblk, self._S[0], self._W[0],
+            wslot, dblk = self._blocks(invert=False)
+            kn.iline_factor(self._q, self._diag, wslot, dblk, self._S[0], self._W[0],
                             self._lam[0], st.beta, self._line_minv, *self._line_work)
             self._line_age = 0
         self._line_age += 1
-        kn.iline_sweeps_kblocks(self._q, self._res, self._line_minv, self._sides[0].codes,
+        kn.iline_sweeps_kblocks(self._q, self._res if rhs is None else rhs, self._line_minv,
+                                self._sides[0].codes,
                                 int(st.implicit_cut), self._j_periodic * int(st.implicit_cut),
                                 *self._S, *self._W, *self._lam, st.beta, self._dq, KBLOCKS)
         if update:
             kn.apply_update(self._q, self._dq)
 
-    def _sweep(self, update: bool = True) -> None:
+    def _sweep(self, update: bool = True, rhs: Array | None = None) -> None:
+        """Δq of one sweep (relaxation "lusgs" or "iline", or the
+        preconditioner of "gmres") for the residual ``rhs`` (default the
+        current R*); q += Δq if ``update``."""
         st = self.settings
         if st.relaxation == "iline" or (st.relaxation == "gmres"
                                         and st.preconditioner == "iline"):
-            self._line_sweep(update)
+            self._line_sweep(update, rhs)
             return
-        if st.implicit_wall or not self._nwall_cells:
-            wslot = self._wslot
-            if self._nwall_cells:
-                kn.wall_block_diagonal(self._q, self._diag, *self._lam, *self._S, *self._W,
-                                       self._slot_cell, self._wf_slot, self._wf_face,
-                                       self._wf_ds, st.beta, self.nu, self._dblk,
-                                       self._dblk_work)
-        else:
-            if self._no_slot is None:
-                self._no_slot = np.full(self.shape, -1, dtype=np.int32)
-            wslot = self._no_slot
-        SWEEPS[st.sweep](self._q, self._res, self._diag, wslot, self._dblk, self._sides[0].codes,
+        wslot, dblk = self._blocks(invert=True)
+        SWEEPS[st.sweep](self._q, self._res if rhs is None else rhs, self._diag, wslot, dblk,
+                         self._sides[0].codes,
                          int(st.implicit_cut), self._j_periodic * int(st.implicit_cut), *self._S,
                          *self._W, *self._lam, st.beta, self._dq)
         if update:
             kn.apply_update(self._q, self._dq)
 
+    def _build_coarse(self) -> None:
+        """Aggregates and the sparse LU of the Galerkin coarse operator at
+        the current iterate (after a residual evaluation)."""
+        import scipy.sparse as sp
+        import scipy.sparse.linalg as spl
+
+        st = self.settings
+        ni, nj, nk = self.shape
+        a = st.coarse_agg
+        if getattr(self, "_agg_size", None) != a:
+            nci, ncj, nck = -(-ni // a), -(-nj // a), -(-nk // a)
+            ii, jj, kk = np.meshgrid(np.arange(ni) // a, np.arange(nj) // a, np.arange(nk) // a,
+                                     indexing="ij")
+            self._agg = np.ascontiguousarray((ii * ncj + jj) * nck + kk).astype(np.int64)
+            self._nc = nci * ncj * nck
+            m = 6 * ni * nj * nk
+            self._cw = (np.zeros((self._nc, 4, 4)), np.zeros(m, np.int64), np.zeros(m, np.int64),
+                        np.zeros((m, 4, 4)))
+            self._agg_size = a
+        wslot, wblk = self._blocks(invert=False)
+        dblk, rows, cols, vals = self._cw
+        n = kn.coarse_operator(self._q, self._diag, wslot, wblk, self._sides[0].codes,
+                               int(st.implicit_cut), self._j_periodic * int(st.implicit_cut),
+                               *self._S, *self._W, *self._lam, st.beta, st.coarse_theta, self._agg,
+                               *self._cw)
+        nc = self._nc
+        r4 = np.arange(4)
+        # expand the block entries to scalar COO
+        R = np.concatenate([np.arange(nc), rows[:n]])
+        Cc = np.concatenate([np.arange(nc), cols[:n]])
+        V = np.concatenate([dblk, vals[:n]])
+        ri = (4 * R[:, None, None] + r4[None, :, None]) * np.ones((1, 1, 4), np.int64)
+        ci = (4 * Cc[:, None, None] + r4[None, None, :]) * np.ones((1, 4, 1), np.int64)
+        A = sp.csc_matrix((V.ravel(), (ri.ravel(), ci.ravel())), shape=(4 * nc, 4 * nc))
+        self._coarse_lu = spl.splu(A)
+
+    def _coarse_correction(self) -> None:
+        """q += P A_c⁻¹ Pᵀ(−R*) with the current residual."""
+        P = kn.PAD
+        agg = self._agg.ravel()
+        rc = np.empty((self._nc, 4))
+        r = self._res.reshape(-1, 4)
+        for c in range(4):
+            rc[:, c] = np.bincount(agg, weights=r[:, c], minlength=self._nc)
+        x = self._coarse_lu.solve(-rc.ravel()).reshape(-1, 4)
+        self._q[P:-P, P:-P, P:-P] += x[self._agg]
+
     def _precondition(self, v: Array) -> Array:
         """P⁻¹ v: one sweep on the right-hand side v (cells, 4), i.e. the
-        Δq that the sweep gives for the residual −v."""
+        Δq that the sweep gives for the residual −v (a view of the work
+        array, valid until the next sweep)."""
         P = kn.PAD
-        saved = self._res.copy()
-        self._res[...] = -v
-        self._sweep(update=False)
-        self._res[...] = saved
-        return self._dq[P:-P, P:-P, P:-P].copy()
+        self._sweep(update=False, rhs=np.ascontiguousarray(-v))
+        return self._dq[P:-P, P:-P, P:-P]
 
     def _newton_krylov_update(self, budget: int) -> int:
         """One Newton update δq from GMRES(k ≤ min(krylov_dim, budget)) on
@@ -695,24 +822,35 @@ class FlowSolver:
         st = self.settings
         P = kn.PAD
         qi = self._q[P:-P, P:-P, P:-P]
-        # weights of the convergence norm: r/vol, continuity over β
-        wsq = np.empty(self._res.shape)
-        wsq[...] = 1.0 / np.sqrt(self._vol)[..., None]
-        wsq[..., 0] /= st.beta
-        R0 = self._res.copy()
-        diag0 = self._diag.copy()
-        lam0 = [a.copy() for a in self._lam]
-        q0 = qi.copy()
-        b = -(wsq * R0).ravel()
+        m = max(1, min(st.krylov_dim, budget))
+        n = self._res.size
+        ws = getattr(self, "_gm_work", None)
+        if ws is None or ws[0].shape[0] < st.krylov_dim + 1:
+            # weights of the convergence norm: r/vol, continuity over β
+            wsq = np.empty(self._res.shape)
+            wsq[...] = 1.0 / np.sqrt(self._vol)[..., None]
+            wsq[..., 0] /= st.beta
+            ws = (np.empty((st.krylov_dim + 1, n)), np.empty((st.krylov_dim, n)), wsq,
+                  np.empty(self._res.shape), np.empty(self._diag.shape),
+                  [np.empty(a.shape) for a in self._lam], np.empty(qi.shape), st.beta)
+            self._gm_work = ws
+        V, Z, wsq, R0, diag0, lam0, q0, wbeta = ws
+        if wbeta != st.beta:
+            wsq[...] = 1.0 / np.sqrt(self._vol)[..., None]
+            wsq[..., 0] /= st.beta
+            self._gm_work = ws = ws[:-1] + (st.beta,)
+        R0[...] = self._res
+        diag0[...] = self._diag
+        for a, a0 in zip(self._lam, lam0):
+            a0[...] = a
+        q0[...] = qi
+        wflat = wsq.reshape(-1)
+        b = -(wflat * R0.reshape(-1))
         bnorm = float(np.linalg.norm(b))
         if bnorm == 0.0:
             return 0
-        m = max(1, min(st.krylov_dim, budget))
-        n = b.size
-        V = np.empty((m + 1, n))
-        Z = np.empty((m, n))
         H = np.zeros((m + 1, m))
-        V[0] = b / bnorm
+        np.multiply(b, 1.0 / bnorm, out=V[0])
         qscale = 1.0 + float(np.sqrt(np.mean(q0 * q0)))
         g = np.zeros(m + 1)
         g[0] = bnorm
@@ -722,23 +860,29 @@ class FlowSolver:
             self._diag[...] = diag0
             for a, a0 in zip(self._lam, lam0):
                 a[...] = a0
-            z = self._precondition(V[j].reshape(R0.shape) / wsq)
-            Z[j] = z.ravel()
-            zn = float(np.sqrt(np.mean(z * z)))
+            z = self._precondition((V[j] / wflat).reshape(R0.shape))
+            Z[j] = z.reshape(-1)
+            zn = float(np.sqrt(np.mean(Z[j] * Z[j])))
             eps = 1e-7 * qscale / zn if zn > 0 else 1e-7
-            qi[...] = q0 + eps * z
+            np.multiply(z, eps, out=qi)
+            qi += q0
             self.residual()
-            w = (wsq * (self._res - R0)).ravel() / eps
-            for i in range(j + 1):
-                H[i, j] = float(w @ V[i])
-                w -= H[i, j] * V[i]
+            w = self._res.reshape(-1) - R0.reshape(-1)
+            w *= wflat / eps
+            # classical Gram–Schmidt, twice (BLAS-2)
+            Vj = V[:j + 1]
+            h = Vj @ w
+            w -= h @ Vj
+            h2 = Vj @ w
+            w -= h2 @ Vj
+            H[:j + 1, j] = h + h2
             H[j + 1, j] = float(np.linalg.norm(w))
             k = j + 1
             y, *_ = np.linalg.lstsq(H[:k + 1, :k], g[:k + 1], rcond=None)
             est = float(np.linalg.norm(g[:k + 1] - H[:k + 1, :k] @ y))
             if H[j + 1, j] == 0.0 or est <= st.krylov_tol * bnorm:
                 break
-            V[j + 1] = w / H[j + 1, j]
+            np.multiply(w, 1.0 / H[j + 1, j], out=V[j + 1])
         y, *_ = np.linalg.lstsq(H[:k + 1, :k], g[:k + 1], rcond=None)
         qi[...] = q0 + (y @ Z[:k]).reshape(q0.shape)
         return k
@@ -772,7 +916,13 @@ class FlowSolver:
                 if st.relaxation == "gmres":
                     n_sub += self._newton_krylov_update(st.max_subiterations - n_sub)
                     continue
-                self._sweep()
+                ce = st.coarse_every
+                if ce and n_sub % ce == ce - 1:
+                    if n_sub < ce:
+                        self._build_coarse()
+                    self._coarse_correction()
+                else:
+                    self._sweep()
                 n_sub += 1
         self._qprev[...] = self._qn
         self.t = t_new

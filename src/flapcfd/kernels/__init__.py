@@ -13,7 +13,9 @@ modules are
 * :mod:`~flapcfd.kernels.lusgs` — the LU-SGS sweeps, the wall cells'
   block diagonal and the update;
 * :mod:`~flapcfd.kernels.lines` — line-implicit (i-line) symmetric
-  Gauss–Seidel sweeps, block-tridiagonal solves.
+  Gauss–Seidel sweeps, block-tridiagonal solves;
+* :mod:`~flapcfd.kernels.coarse` — the aggregation coarse operator of the
+  two-level iteration.
 
 Every kernel is decorated with :data:`flapcfd.kernels._jit.kernel`, numba's
 ``njit(cache=True, fastmath={"contract"})``: fused multiply-adds allowed, no
@@ -26,6 +28,7 @@ that numba's reference-count pruning sees through them (``docs/solver.md``,
 from .boundary import (
     cell_laplacian, fill_ghost_gradients, fill_ghosts, first_nonfinite, wall_loads, wall_pressure,
 )
+from .coarse import coarse_operator
 from .codes import CUT, DIRICHLET, FARFIELD, KIND_CODES, PERIODIC, WALL
 from .flux import (
     PAD, ac_abs_times, ac_eigenvalues, ac_jac_times, ac_outgoing_times, add_i_fluxes,
@@ -34,7 +37,8 @@ from .flux import (
 from .gradients import cell_gradients
 from .lines import block_tridiag_solve, iline_factor, iline_sweeps_kblocks
 from .lusgs import (
-    apply_update, lusgs_sweeps, lusgs_sweeps_kblocks, wall_block_diagonal, wall_block_matrix,
+    apply_update, farfield_block_add, invert_blocks, lusgs_sweeps, lusgs_sweeps_kblocks,
+    wall_block_diagonal, wall_block_matrix,
 )
 from .sources import add_sources
 
@@ -42,7 +46,8 @@ __all__ = [
     "CUT", "DIRICHLET", "FARFIELD", "KIND_CODES", "PAD", "PERIODIC", "WALL",
     "ac_abs_times", "ac_eigenvalues", "ac_jac_times", "ac_outgoing_times", "add_i_fluxes",
     "add_jk_fluxes", "add_sources", "apply_update", "block_tridiag_solve", "cell_gradients",
-    "cell_laplacian", "face_flux", "face_visc", "fill_ghost_gradients", "fill_ghosts",
-    "first_nonfinite", "iline_factor", "iline_sweeps_kblocks", "lusgs_sweeps", "lusgs_sweeps_kblocks",
+    "cell_laplacian", "coarse_operator", "face_flux", "face_visc", "farfield_block_add",
+    "fill_ghost_gradients", "fill_ghosts", "first_nonfinite", "iline_factor",
+    "iline_sweeps_kblocks", "invert_blocks", "lusgs_sweeps", "lusgs_sweeps_kblocks",
     "wall_block_diagonal", "wall_block_matrix", "wall_flux", "wall_loads", "wall_pressure",
 ]

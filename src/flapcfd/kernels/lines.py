@@ -76,7 +76,7 @@ def _line_rhs(q, res, dq, Sj, Sk, Wi, Wj, Wk, Si, lam_i, lam_j, lam_k, beta, i, 
               k1, cut0, cut_implicit, j_periodic):
     """−R*_c − Σ over the j, k (and cut-mirror) neighbours with their
     latest Δq (see the module doc for which ones in which sweep)."""
-    nj, nk = res.shape[1], res.shape[2]
+    nj = res.shape[1]
     I, J, K = i + PAD, j + PAD, k + PAD
     o0 = o1 = o2 = o3 = 0.0
     # j − 1

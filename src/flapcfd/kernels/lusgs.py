@@ -44,7 +44,7 @@ from numba import prange
 
 from ._jit import kernel
 from .codes import CUT
-from .flux import PAD, ac_jac_times
+from .flux import PAD, ac_jac_times, ac_outgoing_times
 
 
 @kernel(inline="always")
@@ -336,3 +336,70 @@ def wall_block_matrix(q, diag, lam_i, lam_j, lam_k, Si, Sj, Sk, Wi, Wj, Wk, slot
             dblk[s, 1 + r, 1 + r] += nu * wf_ds[f] - 0.5 * ur
             for cc in range(3):
                 dblk[s, 1 + r, 1 + cc] -= 0.5 * u[r] * S[cc]
+
+
+@kernel
+def invert_blocks(dblk, work):
+    """Invert the 4×4 blocks ``dblk`` (ns, 4, 4) in place."""
+    for s in range(dblk.shape[0]):
+        _invert4(dblk[s], work)
+
+
+@kernel
+def farfield_block_add(q, lam_i, lam_j, lam_k, Si, Sj, Sk, Wi, Wj, Wk, slot_cell, ff_slot,
+                       ff_face, ff_nrm, ff_xf, V, Om, beta, dblk):
+    """Add the far-field ghosts' dependence on their cell to the cells'
+    diagonal blocks (implicit far-field condition).
+
+    The far-field ghost is q_g = q∞ + P₊(q_c)(q_c − q∞) (the outgoing
+    characteristics of the cell, :func:`flapcfd.kernels.fill_ghosts`), so
+    with Δq_g = P₊ Δq_c the face's neighbour term [½A(q_g; S, W) − λ I] Δq_g
+    moves into the diagonal block: D_c += [½A(q_g; S, W) − λ I] P₊ (P₊ at
+    the cell's state, the derivative of P₊ itself neglected).
+
+    ff_face : (nf, 5) int — axis, face index (a, b, c), orientation (+1:
+    the face arrays' S points out of the cell), as ``wf_face`` of
+    :func:`wall_block_matrix`; ff_nrm, ff_xf (nf, 3): outward unit normal
+    and face centroid."""
+    for f in range(ff_slot.shape[0]):
+        s = ff_slot[f]
+        i, j, k = slot_cell[s, 0], slot_cell[s, 1], slot_cell[s, 2]
+        ax, a, b, c, sg = ff_face[f, 0], ff_face[f, 1], ff_face[f, 2], ff_face[f, 3], ff_face[f, 4]
+        if ax == 0:
+            sx, sy, sz, w, lam = Si[a, b, c, 0], Si[a, b, c, 1], Si[a, b, c, 2], Wi[a, b, c], \
+                lam_i[a, b, c]
+        elif ax == 1:
+            sx, sy, sz, w, lam = Sj[a, b, c, 0], Sj[a, b, c, 1], Sj[a, b, c, 2], Wj[a, b, c], \
+                lam_j[a, b, c]
+        else:
+            sx, sy, sz, w, lam = Sk[a, b, c, 0], Sk[a, b, c, 1], Sk[a, b, c, 2], Wk[a, b, c], \
+                lam_k[a, b, c]
+        sx *= sg
+        sy *= sg
+        sz *= sg
+        w *= sg
+        I, J, K = i + PAD, j + PAD, k + PAD
+        GI, GJ, GK = I, J, K
+        if ax == 0:
+            GI += sg
+        elif ax == 1:
+            GJ += sg
+        else:
+            GK += sg
+        x, y, z = ff_xf[f, 0], ff_xf[f, 1], ff_xf[f, 2]
+        nx, ny, nz = ff_nrm[f, 0], ff_nrm[f, 1], ff_nrm[f, 2]
+        wn = ((V[0] + Om[1] * z - Om[2] * y) * nx + (V[1] + Om[2] * x - Om[0] * z) * ny
+              + (V[2] + Om[0] * y - Om[1] * x) * nz)
+        for col in range(4):
+            e0 = 1.0 if col == 0 else 0.0
+            e1 = 1.0 if col == 1 else 0.0
+            e2 = 1.0 if col == 2 else 0.0
+            e3 = 1.0 if col == 3 else 0.0
+            p0, p1, p2, p3 = ac_outgoing_times(q[I, J, K, 1], q[I, J, K, 2], q[I, J, K, 3], nx,
+                                               ny, nz, wn, beta, e0, e1, e2, e3)
+            a0, a1, a2, a3 = ac_jac_times(q[GI, GJ, GK, 0], q[GI, GJ, GK, 1], q[GI, GJ, GK, 2],
+                                          q[GI, GJ, GK, 3], sx, sy, sz, w, beta, p0, p1, p2, p3)
+            dblk[s, 0, col] += 0.5 * a0 - lam * p0
+            dblk[s, 1, col] += 0.5 * a1 - lam * p1
+            dblk[s, 2, col] += 0.5 * a2 - lam * p2
+            dblk[s, 3, col] += 0.5 * a3 - lam * p3
