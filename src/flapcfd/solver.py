@@ -869,14 +869,20 @@ class FlowSolver:
             self.residual()
             w = self._res.reshape(-1) - R0.reshape(-1)
             w *= wflat / eps
-            # classical Gram–Schmidt, twice (BLAS-2)
+            # classical Gram–Schmidt (BLAS-2), a second pass only where the
+            # first cancelled (DGKS criterion)
             Vj = V[:j + 1]
+            wn0 = float(np.linalg.norm(w))
             h = Vj @ w
             w -= h @ Vj
-            h2 = Vj @ w
-            w -= h2 @ Vj
-            H[:j + 1, j] = h + h2
-            H[j + 1, j] = float(np.linalg.norm(w))
+            wn = float(np.linalg.norm(w))
+            if wn < 0.7071 * wn0:
+                h2 = Vj @ w
+                w -= h2 @ Vj
+                h += h2
+                wn = float(np.linalg.norm(w))
+            H[:j + 1, j] = h
+            H[j + 1, j] = wn
             k = j + 1
             y, *_ = np.linalg.lstsq(H[:k + 1, :k], g[:k + 1], rcond=None)
             est = float(np.linalg.norm(g[:k + 1] - H[:k + 1, :k] @ y))
