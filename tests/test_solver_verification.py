@@ -715,3 +715,16 @@ def test_iline_lowers_the_residual_on_the_flapping_wing(oh_grid, hoverfly_motion
         infos = [s.step() for _ in range(4)]
         out[relax] = [i.res / i.res0 for i in infos]
     assert all(a < b for a, b in zip(out["iline"], out["lusgs"])), out
+
+
+def test_sheet_lines_lower_the_residual_on_the_flapping_wing(oh_grid, hoverfly_motion):
+    """The j-line pass on the cut rows beyond the span (sheet_lines) lowers
+    the residual reached in a fixed number of LU-SGS sub-iterations."""
+    nodes, k_wall = oh_grid
+    out = {}
+    for sheet in (False, True):
+        st = SolverSettings(max_subiterations=15, residual_drop=1e-12, sheet_lines=sheet)
+        s = FlowSolver(nodes, k_wall, hoverfly_motion, 400.0, 0.1, st)
+        infos = [s.step() for _ in range(4)]
+        out[sheet] = [i.res / i.res0 for i in infos]
+    assert all(a < b for a, b in zip(out[True], out[False])), out

@@ -144,6 +144,11 @@ class SolverSettings:
     krylov_tol : float
         With ``"gmres"``: a Newton update's GMRES stops at this relative
         (preconditioned-system) residual.
+    sheet_lines : bool
+        After every sweep, one line Gauss–Seidel pass along j (periodic,
+        through both edges) on the cut rows i = 0 of the span sections
+        beyond root and tip (:func:`flapcfd.kernels.jline_sheet_relax`):
+        the collapsed cut cells there are thin in j.
     coarse_every : int
         Two-level iteration: every this many sub-iterations one is a
         coarse-space correction instead of a sweep (0: never): the residual
@@ -182,6 +187,7 @@ class SolverSettings:
     preconditioner: str = "lusgs"
     krylov_dim: int = 20
     krylov_tol: float = 0.05
+    sheet_lines: bool = False
     coarse_every: int = 0
     coarse_agg: int = 4
     coarse_theta: float = 1.0
@@ -739,6 +745,8 @@ class FlowSolver:
                                 self._sides[0].codes,
                                 int(st.implicit_cut), self._j_periodic * int(st.implicit_cut),
                                 *self._S, *self._W, *self._lam, st.beta, self._dq, KBLOCKS)
+        if st.sheet_lines:
+            self._sheet_relax(rhs)
         if update:
             kn.apply_update(self._q, self._dq)
 
@@ -756,8 +764,29 @@ class FlowSolver:
                          self._sides[0].codes,
                          int(st.implicit_cut), self._j_periodic * int(st.implicit_cut), *self._S,
                          *self._W, *self._lam, st.beta, self._dq)
+        if st.sheet_lines:
+            self._sheet_relax(rhs)
         if update:
             kn.apply_update(self._q, self._dq)
+
+    def _sheet_relax(self, rhs: Array | None) -> None:
+        """The j-line pass of ``sheet_lines`` on the current Δq."""
+        st = self.settings
+        if getattr(self, "_sheet_work", None) is None:
+            codes = self._sides[0].codes
+            ks = np.nonzero((codes == kn.CUT).all(axis=0))[0].astype(np.int64)
+            nj, ns = self.shape[1], max(len(ks), 1)
+            self._sheet_k = ks
+            self._sheet_work = (np.zeros((ns, nj, 4, 4)), np.zeros((ns, nj, 4, 4)),
+                                np.zeros((ns, nj, 4, 4)), np.zeros((ns, nj, 4, 4)),
+                                np.zeros((ns, nj, 4)), np.zeros((ns, 4, 4)),
+                                np.zeros((ns, 4, 4)), np.zeros((ns, 4, 8)))
+        if not len(self._sheet_k):
+            return
+        kn.jline_sheet_relax(self._q, self._res if rhs is None else rhs, self._diag,
+                             self._sheet_k, self._sides[0].codes, int(st.implicit_cut),
+                             *self._S, *self._W, *self._lam, st.beta, self._dq,
+                             *self._sheet_work)
 
     def _build_coarse(self) -> None:
         """Aggregates and the sparse LU of the Galerkin coarse operator at

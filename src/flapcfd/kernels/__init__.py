@@ -35,7 +35,7 @@ from .flux import (
     add_jk_fluxes, face_flux, face_visc, wall_flux,
 )
 from .gradients import cell_gradients
-from .lines import block_tridiag_solve, iline_factor, iline_sweeps_kblocks
+from .lines import block_tridiag_solve, iline_factor, iline_sweeps_kblocks, jline_sheet_relax
 from .lusgs import (
     apply_update, farfield_block_add, invert_blocks, lusgs_sweeps, lusgs_sweeps_kblocks,
     wall_block_diagonal, wall_block_matrix,
@@ -48,6 +48,6 @@ __all__ = [
     "add_jk_fluxes", "add_sources", "apply_update", "block_tridiag_solve", "cell_gradients",
     "cell_laplacian", "coarse_operator", "face_flux", "face_visc", "farfield_block_add",
     "fill_ghost_gradients", "fill_ghosts", "first_nonfinite", "iline_factor",
-    "iline_sweeps_kblocks", "invert_blocks", "lusgs_sweeps", "lusgs_sweeps_kblocks",
+    "iline_sweeps_kblocks", "invert_blocks", "jline_sheet_relax", "lusgs_sweeps", "lusgs_sweeps_kblocks",
     "wall_block_diagonal", "wall_block_matrix", "wall_flux", "wall_loads", "wall_pressure",
 ]

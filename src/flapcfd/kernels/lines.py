@@ -288,3 +288,165 @@ def block_tridiag_solve(L, D, U, rhs, x, C, r, M, W8):
         for a in range(4):
             x[i, a] = r[i, a] - (C[i, a, 0] * x[i + 1, 0] + C[i, a, 1] * x[i + 1, 1]
                                  + C[i, a, 2] * x[i + 1, 2] + C[i, a, 3] * x[i + 1, 3])
+
+
+@kernel(inline="always")
+def _add_od_block(q, I, J, K, sx, sy, sz, w, lam, beta, out, B):
+    """out += ½ A(q[I,J,K]; S, W) − λ I (B: 4×4 work)."""
+    _offdiag_block(q, I, J, K, sx, sy, sz, w, lam, beta, B)
+    for a in range(4):
+        for c in range(4):
+            out[a, c] += B[a, c]
+
+
+@kernel(parallel=True)
+def jline_sheet_relax(q, res, diag, sheet_k, cut0, cut_implicit, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
+                      lam_j, lam_k, beta, dq, Lw, Dw, Uw, C, r, M, B, W8):
+    """One line Gauss–Seidel pass along j on the cut rows i = 0 of the span
+    sections ``sheet_k`` (beyond root and tip), with the current Δq of the
+    other neighbours: the collapsed cut cells at the leading and trailing
+    edges are thin in j (their large faces are j faces), so their stiff
+    direction is j, which no i line and no point sweep relaxes.
+
+    The line runs j0 = nj/4, …, nj − 1, 0, …, j0 − 1 (periodic in j), so
+    that it holds both the trailing-edge seam (nj − 1 | 0) and the leading
+    edge (nj/2 − 1 | nj/2); there the cut face joins the same two cells as
+    the j face, and its block (mirror = line neighbour) goes into the
+    line's off-diagonal; other mirrors and the break j0 − 1 | j0 are taken
+    explicitly.  Δq of those rows is overwritten.  Work per section s:
+    Lw, Dw, Uw, C (ns, nj, 4, 4), r (ns, nj, 4), M, B (ns, 4, 4), W8 (ns,
+    4, 8)."""
+    nj = res.shape[1]
+    ni = res.shape[0]
+    j0 = nj // 4
+    for s in prange(sheet_k.shape[0]):
+        k = sheet_k[s]
+        K = k + PAD
+        Ls, Ds, Us, Cs, rs, Ms, Bs, Ws = Lw[s], Dw[s], Uw[s], C[s], r[s], M[s], B[s], W8[s]
+        for t in range(nj):
+            j = (j0 + t) % nj
+            J = j + PAD
+            jm = (j - 1) % nj  # previous in the line (t > 0)
+            jp = (j + 1) % nj  # next in the line (t < nj − 1)
+            mir = nj - 1 - j
+            I = PAD
+            # right-hand side: −R − explicit neighbours
+            o0 = o1 = o2 = o3 = 0.0
+            if ni > 1:
+                a = _od(q, dq, I + 1, J, K, I + 1, J, K, Si[1, j, k, 0], Si[1, j, k, 1],
+                        Si[1, j, k, 2], Wi[1, j, k], lam_i[1, j, k], beta)
+                o0 += a[0]
+                o1 += a[1]
+                o2 += a[2]
+                o3 += a[3]
+            if k > 0:
+                a = _od(q, dq, I, J, K - 1, I, J, K - 1, -Sk[0, j, k, 0], -Sk[0, j, k, 1],
+                        -Sk[0, j, k, 2], -Wk[0, j, k], lam_k[0, j, k], beta)
+                o0 += a[0]
+                o1 += a[1]
+                o2 += a[2]
+                o3 += a[3]
+            if k < res.shape[2] - 1:
+                a = _od(q, dq, I, J, K + 1, I, J, K + 1, Sk[0, j, k + 1, 0], Sk[0, j, k + 1, 1],
+                        Sk[0, j, k + 1, 2], Wk[0, j, k + 1], lam_k[0, j, k + 1], beta)
+                o0 += a[0]
+                o1 += a[1]
+                o2 += a[2]
+                o3 += a[3]
+            cut = cut_implicit and cut0[j, k] == CUT
+            in_line_m = t > 0 and mir == jm
+            in_line_p = t < nj - 1 and mir == jp
+            if cut and not in_line_m and not in_line_p:
+                a = _od(q, dq, PAD - 1, J, K, PAD, mir + PAD, K, -Si[0, j, k, 0],
+                        -Si[0, j, k, 1], -Si[0, j, k, 2], -Wi[0, j, k], lam_i[0, j, k], beta)
+                o0 += a[0]
+                o1 += a[1]
+                o2 += a[2]
+                o3 += a[3]
+            if t == 0:  # the break: j − 1 explicit
+                a = _od(q, dq, I, J - 1, K, I, jm + PAD, K, -Sj[0, j, k, 0], -Sj[0, j, k, 1],
+                        -Sj[0, j, k, 2], -Wj[0, j, k], lam_j[0, j, k], beta)
+                o0 += a[0]
+                o1 += a[1]
+                o2 += a[2]
+                o3 += a[3]
+            if t == nj - 1:  # the break: j + 1 explicit
+                a = _od(q, dq, I, J + 1, K, I, jp + PAD, K, Sj[0, j + 1, k, 0],
+                        Sj[0, j + 1, k, 1], Sj[0, j + 1, k, 2], Wj[0, j + 1, k],
+                        lam_j[0, j + 1, k], beta)
+                o0 += a[0]
+                o1 += a[1]
+                o2 += a[2]
+                o3 += a[3]
+            rs[t, 0] = -res[0, j, k, 0] - o0
+            rs[t, 1] = -res[0, j, k, 1] - o1
+            rs[t, 2] = -res[0, j, k, 2] - o2
+            rs[t, 3] = -res[0, j, k, 3] - o3
+            # blocks
+            for a in range(4):
+                for c in range(4):
+                    Ds[t, a, c] = 0.0
+                    Ls[t, a, c] = 0.0
+                    Us[t, a, c] = 0.0
+            Ds[t, 0, 0] = diag[0, j, k, 0]
+            for a in range(1, 4):
+                Ds[t, a, a] = diag[0, j, k, 1]
+            if t > 0:
+                # j face j (between jm and j), outward from j: −Sj[0, j]
+                _add_od_block(q, I, J - 1, K, -Sj[0, j, k, 0], -Sj[0, j, k, 1],
+                              -Sj[0, j, k, 2], -Wj[0, j, k], lam_j[0, j, k], beta, Ls[t], Bs)
+                if cut and in_line_m:
+                    _add_od_block(q, PAD - 1, J, K, -Si[0, j, k, 0], -Si[0, j, k, 1],
+                                  -Si[0, j, k, 2], -Wi[0, j, k], lam_i[0, j, k], beta, Ls[t],
+                                  Bs)
+            if t < nj - 1:
+                _add_od_block(q, I, J + 1, K, Sj[0, j + 1, k, 0], Sj[0, j + 1, k, 1],
+                              Sj[0, j + 1, k, 2], Wj[0, j + 1, k], lam_j[0, j + 1, k], beta,
+                              Us[t], Bs)
+                if cut and in_line_p:
+                    _add_od_block(q, PAD - 1, J, K, -Si[0, j, k, 0], -Si[0, j, k, 1],
+                                  -Si[0, j, k, 2], -Wi[0, j, k], lam_i[0, j, k], beta, Us[t],
+                                  Bs)
+        # block Thomas
+        for t in range(nj):
+            for a in range(4):
+                for c in range(4):
+                    Ms[a, c] = Ds[t, a, c]
+            b0, b1, b2, b3 = rs[t, 0], rs[t, 1], rs[t, 2], rs[t, 3]
+            if t > 0:
+                for a in range(4):
+                    for c in range(4):
+                        acc = Ms[a, c]
+                        for m in range(4):
+                            acc -= Ls[t, a, m] * Cs[t - 1, m, c]
+                        Ms[a, c] = acc
+                b0 -= (Ls[t, 0, 0] * rs[t - 1, 0] + Ls[t, 0, 1] * rs[t - 1, 1]
+                       + Ls[t, 0, 2] * rs[t - 1, 2] + Ls[t, 0, 3] * rs[t - 1, 3])
+                b1 -= (Ls[t, 1, 0] * rs[t - 1, 0] + Ls[t, 1, 1] * rs[t - 1, 1]
+                       + Ls[t, 1, 2] * rs[t - 1, 2] + Ls[t, 1, 3] * rs[t - 1, 3])
+                b2 -= (Ls[t, 2, 0] * rs[t - 1, 0] + Ls[t, 2, 1] * rs[t - 1, 1]
+                       + Ls[t, 2, 2] * rs[t - 1, 2] + Ls[t, 2, 3] * rs[t - 1, 3])
+                b3 -= (Ls[t, 3, 0] * rs[t - 1, 0] + Ls[t, 3, 1] * rs[t - 1, 1]
+                       + Ls[t, 3, 2] * rs[t - 1, 2] + Ls[t, 3, 3] * rs[t - 1, 3])
+            _invert4(Ms, Ws)
+            for a in range(4):
+                rs[t, a] = Ms[a, 0] * b0 + Ms[a, 1] * b1 + Ms[a, 2] * b2 + Ms[a, 3] * b3
+            if t < nj - 1:
+                for a in range(4):
+                    for c in range(4):
+                        acc = 0.0
+                        for m in range(4):
+                            acc += Ms[a, m] * Us[t, m, c]
+                        Cs[t, a, c] = acc
+        for t in range(nj - 2, -1, -1):
+            for a in range(4):
+                rs[t, a] -= (Cs[t, a, 0] * rs[t + 1, 0] + Cs[t, a, 1] * rs[t + 1, 1]
+                             + Cs[t, a, 2] * rs[t + 1, 2] + Cs[t, a, 3] * rs[t + 1, 3])
+    # written after all sections are solved: a section reads its k ± 1
+    # neighbours' Δq, independent of the thread count
+    for s in prange(sheet_k.shape[0]):
+        K = sheet_k[s] + PAD
+        for t in range(nj):
+            j = (j0 + t) % nj
+            for a in range(4):
+                dq[PAD, j + PAD, K, a] = r[s, t, a]
