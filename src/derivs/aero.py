@@ -31,6 +31,7 @@ import numpy as np
 
 from flapcfd.case import Case, physics_signature
 from flapcfd.config import ConfigError
+from flapcfd.io.h5 import DamagedError
 from flapcfd.results import RunResult, cycle_means
 
 from derivs.problem import FORCES, VARIABLES, EvalPoint, derivative_name, kinematics_for
@@ -299,7 +300,7 @@ class CFDAero:
         if out.exists():
             try:
                 return run.run_case(case, restart=out, **common)
-            except (run.RestartMismatch, OSError) as exc:
+            except (run.RestartMismatch, DamagedError, OSError) as exc:
                 if progress is not None:
                     progress(f"cannot continue the earlier attempt ({exc}); starting again")
                 out.unlink()

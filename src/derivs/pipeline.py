@@ -409,6 +409,11 @@ def _run(dcase: DerivsCase, model: AeroModel, out: Path,
         progress = Progress(log, executor.size, trim_guess, n_series)
         log(f"[derivs] {case.name}: aerodynamic model {model.name}, results {out}, "
             f"{executor.size} process(es); {len(store)} finished run(s) stored")
+        for line in store.damaged:
+            log(f"[derivs] {line}")
+        if store.unverified:
+            log(f"[derivs] {store.unverified} stored run(s) carry no checksum (written before "
+                "checksums were recorded): reused unverified")
         evaluate = Evaluator(store, executor, progress)
         start, start_from = trim_start(store, requested, request, dcase.trim.start, ref.W_plus)
         log(f"[derivs] trim starts from {_START_TEXT[start_from]}: {start.describe()}")

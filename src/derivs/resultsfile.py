@@ -40,7 +40,7 @@ import h5py
 import numpy as np
 
 from flapcfd.config import ConfigError, read_toml
-from flapcfd.io.h5 import open_h5
+from flapcfd.io.h5 import atomic_h5, checked, open_h5, seal, verify
 from flapcfd.io.provenance import h5_text, read_stamp, stamp
 from flapcfd.results import RunResult
 
@@ -82,6 +82,7 @@ __all__ = [
     "read_run",
     "read_run_attrs",
     "read_run_index",
+    "verify_run",
     "run_keys",
     "StoredEquilibrium",
     "write_equilibrium",
@@ -133,7 +134,10 @@ def is_hdf5(path: str | Path) -> bool:
 def read_root(f: h5py.File) -> dict[str, str]:
     """The root's attributes as text (provenance, ``derivs_version``,
     ``case_name``, ``case_source``, ``aero_model``) and the input texts as
-    ``input/<name>`` (:func:`flapcfd.io.provenance.read_stamp`)."""
+    ``input/<name>`` (:func:`flapcfd.io.provenance.read_stamp`), the latter
+    verified against their checksum (:func:`flapcfd.io.h5.verify`)."""
+    if "input" in f:
+        verify(f["input"])
     return read_stamp(f)
 
 
@@ -178,7 +182,7 @@ def _strs(items: Iterable[str]) -> np.ndarray:
 def _replace_group(f: h5py.File, name: str) -> h5py.Group:
     if name in f:
         del f[name]
-    return f.create_group(name)
+    return checked(f.create_group(name))
 
 
 # ---------------------------------------------------------------------------
@@ -200,6 +204,7 @@ def write_runs_header(f: h5py.File, inputs: Mapping[str, str], model: str, descr
     """Stamp the file as a results file (provenance, ``inputs`` under
     ``/input``) and set the attributes of ``runs/`` (created when missing)."""
     stamp(f, FORMAT, dict(inputs))
+    seal(f["input"])
     runs = f.require_group("runs")
     runs.attrs["model"] = model
     runs.attrs["description"] = description
@@ -251,7 +256,7 @@ def write_run(f: h5py.File, key: str, point: EvalPoint, result: RunResult, *, mo
     """Write ``runs/<key>/``: the inputs and the store's bookkeeping as
     attributes, the histories and cycle means as datasets, ``result.meta``
     in ``meta/`` (``checkpoint``: the relative path, or ``None``)."""
-    g = f["runs"].create_group(key)
+    g = checked(f["runs"].create_group(key))
     for name, v in point.as_dict().items():
         g.attrs[name] = v
     g.attrs["X"], g.attrs["Z"], g.attrs["M"] = result.X, result.Z, result.M
@@ -267,6 +272,7 @@ def write_run(f: h5py.File, key: str, point: EvalPoint, result: RunResult, *, mo
         g.create_dataset(name, data=np.asarray(getattr(result, name), dtype=float))
     g["t"].attrs["units"] = "wing-beat cycles"
     _write_meta(g.create_group("meta"), result.meta)
+    seal(g)
 
 
 def run_keys(f: h5py.File) -> list[str]:
@@ -285,9 +291,19 @@ def read_run_index(f: h5py.File) -> dict[str, dict[str, Any]]:
     return {key: _attrs(g) for key, g in f["runs"].items()} if "runs" in f else {}
 
 
+def verify_run(f: h5py.File, key: str) -> bool:
+    """Check ``runs/<key>/`` against its recorded checksum: ``True`` when it
+    matches, ``False`` when it has none (written before checksums were
+    recorded); a :class:`~flapcfd.io.h5.DamagedError` naming the run when
+    it does not match or cannot be read."""
+    return verify(f["runs"][key])
+
+
 def read_run(f: h5py.File, key: str) -> RunResult:
-    """The :class:`RunResult` stored as ``runs/<key>/`` (KeyError if none)."""
+    """The :class:`RunResult` stored as ``runs/<key>/`` (KeyError if none),
+    verified against its checksum (:func:`verify_run`)."""
     g = f["runs"][key]
+    verify(g)
     return RunResult(
         **{name: g[name][()] for name in _HISTORIES},
         periodic=bool(g.attrs["periodic"]),
@@ -362,6 +378,7 @@ def write_equilibrium(f: h5py.File, eq: Equilibrium) -> None:
     inputs.attrs["columns"] = list(eq.point.as_dict())
     res = h.create_dataset("residual", data=np.array([e.residual for e in eq.history]))
     res.attrs["columns"] = list(CONDITIONS)
+    seal(group)
 
 
 def read_equilibrium(f: h5py.File) -> StoredEquilibrium | None:
@@ -369,6 +386,7 @@ def read_equilibrium(f: h5py.File) -> StoredEquilibrium | None:
     if "equilibrium" not in f:
         return None
     g = f["equilibrium"]
+    verify(g)
     a = _attrs(g)
     h = g["history"]
     return StoredEquilibrium(
@@ -446,11 +464,15 @@ def write_series(f: h5py.File, series: Mapping[str, Series]) -> None:
             g.attrs["units"] = "1/rad" if unit == "rad" else "1"  # u+, w+, q+ are ratios
             c = g.create_dataset("coefficients", data=fit.coefficients)
             c.attrs["doc"] = "a_0 .. a_order of sum a_k x^k, x the offset from equilibrium"
+    seal(sg)
+    seal(fg)
 
 
 def read_series(f: h5py.File) -> dict[str, StoredSeries]:
     """Every ``series/<variable>/``, by variable, in the file's order."""
     out = {}
+    if "series" in f:
+        verify(f["series"])
     for var, g in (f["series"].items() if "series" in f else ()):
         out[var] = StoredSeries(
             variable=h5_text(g.attrs["variable"]), label=h5_text(g.attrs["label"]),
@@ -464,6 +486,8 @@ def read_series(f: h5py.File) -> dict[str, StoredSeries]:
 def read_fits(f: h5py.File) -> dict[str, StoredFit]:
     """Every ``fits/<derivative>/``, by derivative name."""
     out = {}
+    if "fits" in f:
+        verify(f["fits"])
     for name, g in (f["fits"].items() if "fits" in f else ()):
         a = g.attrs
         out[name] = StoredFit(
@@ -487,7 +511,7 @@ def write_derivatives(f: h5py.File, dset: DerivativeSet, group: str = "derivativ
     ``name``, ``description``, ``source`` (and ``case``) as attributes of the
     group.
     """
-    g = f.require_group(group)
+    g = checked(f.require_group(group))
     for key in ("stability", "control"):
         if key in g:
             del g[key]
@@ -507,6 +531,9 @@ def write_derivatives(f: h5py.File, dset: DerivativeSet, group: str = "derivativ
     g.attrs["source"] = dset.source
     if dset.case_path:
         g.attrs["case"] = dset.case_path
+    elif "case" in g.attrs:
+        del g.attrs["case"]
+    seal(g)
 
 
 def read_derivatives(f: h5py.File, group: str = "derivatives",
@@ -516,6 +543,7 @@ def read_derivatives(f: h5py.File, group: str = "derivatives",
     ``<file>:/derivatives``)."""
     g = f[group]
     where = source or f"{f.filename}:{g.name}"
+    verify(g)
 
     def table(key: str, names: tuple[str, ...]) -> dict[str, float] | None:
         if key not in g:
@@ -603,7 +631,7 @@ def _ds(group: h5py.Group, name: str, data: np.ndarray, rows, cols, units: str) 
 
 def write_linear(f: h5py.File, analysis: LinearAnalysis) -> None:
     """Write ``analysis`` as ``linear/`` (replacing what the group held)."""
-    group = f.require_group("linear")
+    group = checked(f.require_group("linear"))
     for key in list(group):
         del group[key]
     m = analysis.model
@@ -678,12 +706,14 @@ def write_linear(f: h5py.File, analysis: LinearAnalysis) -> None:
         _ds(rg, "x", r.x, rows=None, cols=STATES, units="u+, w+, q+, rad")
         if r.c is not None:
             _ds(rg, "c", r.c, rows=None, cols=CONTROLS, units="rad")
+    seal(group)
 
 
 def read_linear(f: h5py.File) -> LinearAnalysis:
     """The :class:`~derivs.linear.analysis.LinearAnalysis` that
     :func:`write_linear` wrote (round-trip exact)."""
     group = f["linear"]
+    verify(group)
     n_hz = float(group.attrs["wingbeat_frequency_hz"])
     settings = AnalysisSettings.from_dict(json.loads(h5_text(group.attrs["settings"])))
     model = LinearModel(
@@ -758,6 +788,7 @@ def stored_settings(path: str | Path) -> AnalysisSettings | None:
     with open_results(path, strict=False) as f:
         if "linear" not in f or "settings" not in f["linear"].attrs:
             return None
+        verify(f["linear"])
         return AnalysisSettings.from_dict(json.loads(h5_text(f["linear"].attrs["settings"])))
 
 
@@ -774,8 +805,9 @@ def write_results(path: str | Path, dset: DerivativeSet, analysis: LinearAnalysi
     and ``derivs_version``; the derivative set's input text (and that of a
     referenced case) is in ``/input``.
     """
-    with open_results(path, "w") as f:
+    with atomic_h5(path) as f:
         stamp(f, FORMAT, dset.inputs())
+        seal(f["input"])
         f.attrs["derivs_version"] = __version__
         write_derivatives(f, dset)
         write_linear(f, analysis)

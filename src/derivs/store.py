@@ -16,6 +16,17 @@ of the process) while open.  A second writer is refused with
 :class:`StoreLockedError`; a lock left by a process that no longer runs is
 taken over with a warning.
 
+Runs are only reused intact: each ``runs/<key>`` carries a SHA-256 content
+hash (and its datasets HDF5's Fletcher32 checksum, :mod:`flapcfd.io.h5`);
+a stored run that does not match is left out of the index
+(:attr:`RunStore.damaged` names it), so the pipeline evaluates it again and
+the new result replaces it.  Runs written before hashes were recorded are
+reused unverified (:attr:`RunStore.unverified` counts them).
+
+A results file the store created is removed again when the ``with`` block
+of the store ends in an error before a single run was saved (a command that failed before its first
+result leaves nothing that blocks the corrected command).
+
 Runs are only reused under the settings that made them: the model's
 :meth:`~derivs.aero.AeroModel.settings` are stored in ``runs/`` and a store
 opened with other settings is refused (:class:`StoreMismatchError`).
@@ -45,7 +56,7 @@ import h5py
 import numpy as np
 
 from flapcfd.config import ConfigError
-from flapcfd.io.h5 import atomic_h5
+from flapcfd.io.h5 import DamagedError, atomic_h5
 from flapcfd.results import RunResult
 
 from derivs.problem import EvalPoint
@@ -56,6 +67,8 @@ from derivs.resultsfile import (
     read_run_attrs,
     read_run_index,
     read_runs_header,
+    run_keys,
+    verify_run,
     write_run,
     write_runs_header,
 )
@@ -208,6 +221,12 @@ class RunStore:
         self._tmp = self.path.with_name(self.path.name + ".tmp")
         self._lock = _Lock(self.path)
         self._lock.acquire()
+        #: Messages naming the stored runs that failed their checksum (left
+        #: out: evaluated again).
+        self.damaged: list[str] = []
+        #: Stored runs without a checksum (written before they were recorded).
+        self.unverified = 0
+        self._created = not self.path.exists()
         try:
             self._tmp.unlink(missing_ok=True)  # a write cut short by a kill
             self.session = f"{_now()} pid {os.getpid()} {uuid.uuid4().hex[:8]}"
@@ -239,8 +258,18 @@ class RunStore:
                     f"{self.path}: holds runs of aerodynamic model {old_model!r} made with "
                     f"other settings (differing: {', '.join(diff) or 'model'}); they cannot be "
                     "reused. Choose another --out or remove the file.")
-            for key, attrs in read_run_index(f).items():
-                self._records[key] = self._record(key, attrs)
+            try:
+                index = read_run_index(f)
+            except OSError as exc:  # the group's own metadata is unreadable
+                raise DamagedError(self.path, "runs/", f"cannot read it: {exc}") from None
+            for key in run_keys(f):
+                try:
+                    if not verify_run(f, key):
+                        self.unverified += 1
+                    self._records[key] = self._record(key, index[key])
+                except (DamagedError, KeyError, ValueError, TypeError) as exc:
+                    self.damaged.append(f"{self.path}: stored run runs/{key} is damaged "
+                                        f"({exc}); it is not reused but evaluated again")
 
     def _record(self, key: str, a: Mapping[str, Any]) -> StoredRun:
         ckpt = a.get("checkpoint")
@@ -270,6 +299,8 @@ class RunStore:
             raise ValueError(f"{self.path}: run {key} is stored already")
         ckpt = result.meta.get("checkpoint")
         with self.transaction() as f:
+            if key in run_keys(f):  # a damaged copy, left out of the index
+                del f["runs"][key]
             write_run(f, key, point, result, model=self.model_name, index=len(self._records),
                       session=self.session, finished=_now(), wall_s=wall_s,
                       checkpoint=None if ckpt is None else os.path.relpath(
@@ -312,12 +343,16 @@ class RunStore:
                     best, best_d = r.checkpoint, d
         return best
 
-    def close(self) -> None:
-        """Release the lock."""
+    def close(self, failed: bool = False) -> None:
+        """Release the lock.  With ``failed`` (the block of a ``with`` ended
+        in an error) a results file this store created is removed when no
+        run was saved in it."""
+        if failed and self._lock.held and self._created and not self._records:
+            self.path.unlink(missing_ok=True)
         self._lock.release()
 
     def __enter__(self) -> RunStore:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, kind: object, *exc: object) -> None:
+        self.close(failed=kind is not None)

@@ -12,7 +12,7 @@ import argparse
 import sys
 from collections.abc import Callable
 
-from flapcfd.config import ConfigError
+from flapcfd.config import CommandError, ConfigError
 
 
 def _cmd_grid(args: argparse.Namespace) -> int:
@@ -167,7 +167,9 @@ def dispatch(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> 
 
     Shared by the ``flapcfd`` and ``derivs`` commands: a
     :class:`~flapcfd.config.ConfigError` becomes one line
-    ``<prog>: error: <message>`` on standard error and exit status 2.
+    ``<prog>: error: <message>`` on standard error and exit status 2, a
+    :class:`~flapcfd.config.CommandError` (a file that cannot be written)
+    the same line and exit status 1.
 
     Parameters
     ----------
@@ -180,7 +182,8 @@ def dispatch(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> 
     Returns
     -------
     int
-        The subcommand's exit status, or 2 for a ``ConfigError``.
+        The subcommand's exit status, 2 for a ``ConfigError``, 1 for a
+        ``CommandError``.
     """
     args = parser.parse_args(argv)
     try:
@@ -188,6 +191,9 @@ def dispatch(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> 
     except ConfigError as exc:
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 2
+    except CommandError as exc:
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = [
-    "ConfigError", "Field", "Table", "validate", "read_toml", "parse_toml", "dump_toml",
+    "ConfigError", "CommandError", "Field", "Table", "validate", "read_toml", "parse_toml", "dump_toml",
     "schema_doc",
 ]
 
@@ -28,6 +28,12 @@ REQUIRED = object()
 
 class ConfigError(ValueError):
     """An input file that cannot be used; the message names file and key."""
+
+
+class CommandError(RuntimeError):
+    """A command that cannot go on for a reason outside its input files (a
+    file that cannot be written); the message says what and where.  The
+    command-line tools print it as one line and exit with status 1."""
 
 
 @dataclass(frozen=True)
@@ -77,11 +83,19 @@ def read_toml(path: str | Path) -> tuple[dict, str]:
     """Parse a TOML file; returns (document, text).  Errors name the file."""
     path = Path(path)
     try:
-        text = path.read_text()
+        data = path.read_bytes()
     except FileNotFoundError:
         raise ConfigError(f"{path}: file not found") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: is a folder, not a TOML file") from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        kind = "UTF-16 text" if data[:2] in (b"\xff\xfe", b"\xfe\xff") else "binary data"
+        raise ConfigError(f"{path}: not a TOML file: not UTF-8 text (it looks like {kind}; "
+                          f"byte {exc.start} cannot be decoded)") from None
     return parse_toml(text, str(path)), text
 
 
@@ -91,6 +105,9 @@ def parse_toml(text: str, source: str) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{source}: not a usable TOML file: arrays or tables nested too "
+                          "deeply") from None
 
 
 def _is_number(v: Any) -> bool:
@@ -98,7 +115,7 @@ def _is_number(v: Any) -> bool:
 
 
 def _check_range(v: float, f: Field, where: str) -> None:
-    if not math.isfinite(v):
+    if isinstance(v, float) and not math.isfinite(v):
         raise ConfigError(f"{where} = {v!r} is not finite")
     if f.lo is not None and (v < f.lo or (f.lo_open and v == f.lo)):
         rel = ">" if f.lo_open else ">="
@@ -113,7 +130,10 @@ def _coerce(v: Any, f: Field, where: str) -> Any:
     if k == "float":
         if not _is_number(v):
             raise ConfigError(f"{where} = {v!r}: expected a number")
-        v = float(v)
+        try:
+            v = float(v)
+        except OverflowError:
+            raise ConfigError(f"{where} = {v!r} is not finite (too large)") from None
         _check_range(v, f, where)
         return v
     if k == "int":
@@ -134,7 +154,10 @@ def _coerce(v: Any, f: Field, where: str) -> Any:
     if k == "floats":
         if not isinstance(v, list) or not all(_is_number(x) for x in v):
             raise ConfigError(f"{where} = {v!r}: expected a list of numbers")
-        out = [float(x) for x in v]
+        try:
+            out = [float(x) for x in v]
+        except OverflowError:
+            raise ConfigError(f"{where}: a number is not finite (too large)") from None
         for i, x in enumerate(out):
             _check_range(x, f, f"{where}[{i}]")
         return out
@@ -143,7 +166,16 @@ def _coerce(v: Any, f: Field, where: str) -> Any:
             isinstance(row, list) and all(_is_number(x) for x in row) for row in v
         ):
             raise ConfigError(f"{where}: expected a list of rows of numbers")
-        return [[float(x) for x in row] for row in v]
+        try:
+            rows = [[float(x) for x in row] for row in v]
+        except OverflowError:
+            raise ConfigError(f"{where}: a number is not finite (too large)") from None
+        for i, row in enumerate(rows):
+            for j, x in enumerate(row):
+                if not math.isfinite(x):
+                    raise ConfigError(f"{where}[{i}][{j}] = {x!r} is not finite")
+                _check_range(x, f, f"{where}[{i}][{j}]")
+        return rows
     raise AssertionError(f"unknown field kind {k!r}")
 
 

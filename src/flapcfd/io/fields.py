@@ -17,6 +17,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from flapcfd.io.h5 import checked
 from flapcfd.io.provenance import stamp
 
 __all__ = ["FieldWriter"]
@@ -56,7 +57,7 @@ class FieldWriter:
             return  # a resumed run adds to the snapshots it wrote before
         with h5py.File(self.h5, "w") as f:
             stamp(f, "flapcfd-fields")
-            f.create_dataset("grid/xyz", data=self.nodes)
+            checked(f).create_dataset("grid/xyz", data=self.nodes)
             f["grid/xyz"].attrs["doc"] = "node coordinates, wing frame, units of c"
 
     def _same_grid(self) -> bool:
@@ -106,11 +107,11 @@ class FieldWriter:
             g = snaps.create_group(label)
             g.attrs["t"] = float(t)
             g.attrs.update(attrs)
-            g.create_dataset("p", data=p)
-            g.create_dataset("u", data=u)
+            checked(g).create_dataset("p", data=p)
+            checked(g).create_dataset("u", data=u)
             if self.body:
-                g.create_dataset("xyz_body", data=self.nodes @ R_bw.T + origin_b)
-                g.create_dataset("u_body", data=u @ R_bw.T)
+                checked(g).create_dataset("xyz_body", data=self.nodes @ R_bw.T + origin_b)
+                checked(g).create_dataset("u_body", data=u @ R_bw.T)
             index = sorted(((float(s.attrs["t"]), name) for name, s in snaps.items()))
         self._write_xdmf(self.xmf, index, "grid/xyz", "{}/u")
         if self.body:

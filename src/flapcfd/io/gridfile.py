@@ -11,6 +11,7 @@ import numpy as np
 
 from flapcfd.case import Case
 from flapcfd.config import ConfigError
+from flapcfd.io.h5 import checked
 from flapcfd.io.provenance import stamp
 from flapcfd.mesh.grid import Grid, Level
 
@@ -35,7 +36,7 @@ def write_grid(grid: Grid, path: str | Path, case: Case) -> None:
         stamp(f, GRID_FORMAT, {"case": case.resolved_text()})
         f.attrs["level"] = grid.level.name
         f.attrs["k_wall"] = np.asarray(grid.k_wall, dtype=np.int64)
-        ds = f.create_dataset("nodes", data=grid.nodes)
+        ds = checked(f).create_dataset("nodes", data=grid.nodes)
         ds.attrs["units"] = "mean chord"
         ds.attrs["axes"] = "i (normal), j (around), k (span), xyz (wing frame)"
         g = f.create_group("level")

@@ -1,21 +1,286 @@
 """HDF5 helpers shared by every file format of the project: opening a file
-of one format (:func:`open_h5`) and the atomic whole-file write
-(:func:`atomic_h5`)."""
+of one format (:func:`open_h5`), the atomic whole-file write
+(:func:`atomic_h5`), checksums (:func:`checked`, :func:`seal`,
+:func:`verify`) and the check of an output path before anything is written
+(:func:`check_output`).
+
+Checksums (``docs/hdf5-schema.md``, "Checksums"): every numeric dataset a
+writer creates through :func:`checked` carries HDF5's Fletcher32 filter, which
+HDF5 verifies on every read; because attributes (and string datasets) are
+not covered by it, :func:`seal` also records a SHA-256 content hash of a
+whole group -- its datasets, their attributes and its own attributes, in a
+canonical order -- as the group's attribute ``sha256``, and :func:`verify`
+recomputes it.  A mismatch, or a read the filter refuses, is a
+:class:`DamagedError` naming the file and the damaged item.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import hashlib
 import os
 import shutil
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import h5py
+import numpy as np
 
-from flapcfd.config import ConfigError
+from flapcfd.config import CommandError, ConfigError
 from flapcfd.io.provenance import h5_text
 
-__all__ = ["atomic_h5", "open_h5"]
+__all__ = ["atomic_h5", "open_h5", "checked", "seal", "verify", "content_hash", "read_data",
+           "DamagedError", "WriteFailed", "check_output", "HASH_ATTR"]
+
+#: The attribute that holds a group's content hash.
+HASH_ATTR = "sha256"
+#: Bookkeeping attributes of HDF5 dimension scales (object references, which
+#: depend on where HDF5 put things): left out of the hash.
+_SKIP_ATTRS = frozenset({HASH_ATTR, "DIMENSION_LIST", "REFERENCE_LIST", "CLASS", "NAME"})
+#: Pseudo file systems no output may go to.
+_PSEUDO = (Path("/proc"), Path("/sys"), Path("/dev"))
+
+
+class DamagedError(ConfigError):
+    """A file whose content does not match its checksum (altered or damaged
+    after it was written); ``path`` and ``item`` name the file and the
+    damaged group or dataset."""
+
+    def __init__(self, path: str | Path, item: str, detail: str) -> None:
+        super().__init__(f"{path}: {item} is damaged ({detail}); the file was altered "
+                         "or corrupted after it was written")
+        self.path, self.item = str(path), item
+
+
+class WriteFailed(CommandError):
+    """Writing a file failed (a full disk, a file-size limit, an I/O error);
+    the file on disk is the one before the write."""
+
+
+def read_data(ds: h5py.Dataset) -> Any:
+    """``ds[()]``, with a read that HDF5 refuses (a Fletcher32 mismatch, a
+    damaged chunk) as a :class:`DamagedError` naming file and dataset."""
+    try:
+        return ds[()]
+    except OSError as exc:
+        raise DamagedError(ds.file.filename, ds.name, f"cannot read it: {exc}") from None
+
+
+def _canon(v: Any) -> bytes:
+    if isinstance(v, bytes):
+        return b"b:" + v
+    if isinstance(v, str):
+        return b"s:" + v.encode("utf-8", "surrogatepass")
+    if isinstance(v, h5py.Reference):
+        return b"r:"
+    if isinstance(v, (np.ndarray, np.generic)):
+        a = np.asarray(v)
+        if a.dtype.kind == "O":
+            return (f"O{a.shape}:".encode() + b"\0".join(_canon(x) for x in a.ravel()))
+        if a.dtype.fields is not None and any(
+                h5py.check_dtype(ref=a.dtype.fields[n][0]) for n in a.dtype.names):
+            return f"c{a.dtype.names}".encode()
+        return f"{a.dtype.str}{a.shape}:".encode() + np.ascontiguousarray(a).tobytes()
+    return b"p:" + repr(v).encode()
+
+
+def _walk(obj: h5py.Group | h5py.Dataset, h: Any) -> None:
+    for k in sorted(obj.attrs):
+        if k in _SKIP_ATTRS:
+            continue
+        try:
+            v = obj.attrs[k]
+        except OSError as exc:
+            raise DamagedError(obj.file.filename, f"{obj.name} attribute {k}",
+                               f"cannot read it: {exc}") from None
+        h.update(b"A" + k.encode() + b"=" + _canon(v) + b";")
+    if isinstance(obj, h5py.Dataset):
+        h.update(b"D" + _canon(read_data(obj)) + b";")
+        return
+    for k in sorted(obj):
+        try:
+            item = obj[k]
+        except (OSError, KeyError) as exc:
+            raise DamagedError(obj.file.filename, f"{obj.name}/{k}",
+                               f"cannot open it: {exc}") from None
+        h.update(b"N" + k.encode() + (b"/" if isinstance(item, h5py.Group) else b"") + b"{")
+        _walk(item, h)
+        h.update(b"}")
+
+
+def content_hash(obj: h5py.Group | h5py.Dataset) -> str:
+    """SHA-256 (hex) of a group's or dataset's content: attributes (but
+    :data:`HASH_ATTR` and dimension-scale bookkeeping) and data, members in
+    name order, recursively."""
+    h = hashlib.sha256()
+    _walk(obj, h)
+    return h.hexdigest()
+
+
+def seal(group: h5py.Group) -> None:
+    """Record :func:`content_hash` of ``group`` as its attribute ``sha256``
+    (call it once the group is complete)."""
+    group = group.raw if isinstance(group, _Checked) else group
+    group.attrs[HASH_ATTR] = content_hash(group)
+
+
+def verify(group: h5py.Group) -> bool:
+    """Check a group against its recorded hash.
+
+    Returns ``True`` when it matches, ``False`` when the group carries no
+    hash (a file written before hashes were recorded: unverified).
+
+    Raises
+    ------
+    DamagedError
+        The content differs from the recorded hash, or a dataset cannot be
+        read (its Fletcher32 checksum fails).
+    """
+    try:
+        recorded = group.attrs.get(HASH_ATTR)
+    except OSError as exc:
+        raise DamagedError(group.file.filename, group.name, f"cannot read it: {exc}") from None
+    actual = content_hash(group)
+    if recorded is None:
+        return False
+    if h5_text(recorded) != actual:
+        raise DamagedError(group.file.filename, group.name, "its content does not match the "
+                           "SHA-256 checksum recorded when it was written")
+    return True
+
+
+class _Checked:
+    """A group whose new datasets carry the Fletcher32 filter (see :func:`checked`)."""
+
+    def __init__(self, group: h5py.Group) -> None:
+        self._g = group
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._g, name)
+
+    def create_dataset(self, name: str, shape: Any = None, dtype: Any = None,
+                       data: Any = None, **kw: Any) -> h5py.Dataset:
+        if data is not None and not isinstance(data, (str, bytes)):
+            arr = np.asarray(data, dtype=dtype)
+            if arr.ndim > 0 and arr.size > 0 and arr.dtype.kind in "biufc":
+                kw.setdefault("fletcher32", True)
+                kw.setdefault("chunks", True)
+        return self._g.create_dataset(name, shape=shape, dtype=dtype, data=data, **kw)
+
+    def create_group(self, name: str, **kw: Any) -> "_Checked":
+        return _Checked(self._g.create_group(name, **kw))
+
+    def require_group(self, name: str) -> "_Checked":
+        return _Checked(self._g.require_group(name))
+
+    def __getitem__(self, name: str) -> Any:
+        item = self._g[name]
+        return _Checked(item) if isinstance(item, h5py.Group) else item
+
+    def __setitem__(self, name: str, value: Any) -> None:
+        if isinstance(value, (np.ndarray, list, tuple, np.generic, int, float, complex)):
+            self.create_dataset(name, data=value)
+        else:
+            self._g[name] = value
+
+    def __delitem__(self, name: str) -> None:
+        del self._g[name]
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._g
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._g)
+
+    def __len__(self) -> int:
+        return len(self._g)
+
+    @property
+    def raw(self) -> h5py.Group:
+        """The h5py group itself."""
+        return self._g
+
+
+def checked(group: h5py.Group | _Checked) -> Any:
+    """``group`` for writing: every numeric, non-empty, non-scalar dataset
+    created in it or in its sub-groups (``create_dataset`` or ``g[name] =
+    array``) carries the Fletcher32 checksum filter."""
+    return group if isinstance(group, _Checked) else _Checked(group)
+
+
+def check_output(path: str | Path, format: str | None, *, force: bool = False,
+                 option: str = "--out", what: str | None = None, folder: bool = False) -> Path:
+    """Check an output path before anything is computed or written.
+
+    Refused (a :class:`~flapcfd.config.ConfigError` naming the path):
+    a path under ``/proc``, ``/sys`` or ``/dev``; one whose parent is a file;
+    a folder that cannot be written; an existing folder where a file is
+    expected (or a file where a folder is, ``folder=True``); and, unless
+    ``force``, an existing file that is not an HDF5 file of ``format`` (a
+    text file, another kind of HDF5 file).  A file of ``format`` is allowed:
+    the caller's resume/replace rules decide.
+
+    Returns the path.
+    """
+    path = Path(path)
+    what = what or (f"{format} file" if format else "output")
+    full = Path(os.path.abspath(path))
+    for p in _PSEUDO:
+        if full == p or p in full.parents:
+            raise ConfigError(f"{option} {path}: {p} is a system pseudo file system, not a "
+                              "place for output")
+    if folder:
+        if path.exists() and not path.is_dir():
+            raise ConfigError(f"{option} {path}: exists and is not a folder")
+        anc = full
+    else:
+        if path.is_dir():
+            raise ConfigError(f"{option} {path}: is a folder; give a file name")
+        anc = full.parent
+    while not anc.exists():
+        anc = anc.parent
+    if not anc.is_dir():
+        raise ConfigError(f"{option} {path}: {anc} is a file, not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".flapcfd-probe-", dir=anc)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigError(f"{option} {path}: cannot write in {anc} ({exc.strerror})") from None
+    if folder or not path.exists() or force:
+        return path
+    if not h5py.is_hdf5(path):
+        raise ConfigError(f"{option} {path}: exists and is not an HDF5 file (not a {what}); "
+                          "refusing to overwrite it (choose another path, or add --force to "
+                          "replace it)")
+    if format is not None:
+        try:
+            with h5py.File(path, "r") as f:
+                kind = h5_text(f.attrs.get("format", ""))
+        except OSError:
+            kind = "unreadable"
+        if kind != format:
+            raise ConfigError(f"{option} {path}: holds a file of another kind (format = "
+                              f"{kind!r}, not a {what}); refusing to overwrite it (choose "
+                              "another path, or add --force to replace it)")
+    return path
+
+
+_DISK = {errno.ENOSPC: "the disk is full", errno.EFBIG: "a file-size limit was reached",
+         errno.EDQUOT: "the disk quota is exceeded"}
+
+
+def _why(exc: OSError) -> str:
+    if exc.errno in _DISK:
+        return _DISK[exc.errno]
+    text = str(exc)
+    for code, why in _DISK.items():
+        if f"errno = {code}," in text or os.strerror(code) in text:
+            return why
+    return "an I/O error"
 
 
 def open_h5(path: str | Path, format: str | None, mode: str = "r", *,
@@ -60,6 +325,10 @@ def atomic_h5(path: str | Path, update: bool = False) -> Iterator[h5py.File]:
     ``path`` (opened for appending), so the body adds to the file's content.
     If the body raises (a crash, an interrupt), the temporary file is removed
     and an existing ``path`` is left exactly as it was.
+
+    A failure to write (a full disk, a file-size limit: an ``OSError`` from
+    HDF5 or the copy) is a :class:`WriteFailed` naming the file and saying
+    that it was left as it was.
     """
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
@@ -71,6 +340,11 @@ def atomic_h5(path: str | Path, update: bool = False) -> Iterator[h5py.File]:
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        kept = "left as it was" if path.exists() else "not written"
+        raise WriteFailed(f"{path}: cannot write it: {_why(exc)} ({exc}); the file was "
+                          f"{kept}") from exc
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

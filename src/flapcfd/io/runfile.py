@@ -24,7 +24,7 @@ import h5py
 import numpy as np
 
 from flapcfd.io.provenance import h5_text, stamp
-from flapcfd.io.h5 import atomic_h5, open_h5
+from flapcfd.io.h5 import atomic_h5, checked, open_h5, read_data, seal, verify
 from flapcfd.results import RunResult, cycle_means, periodic_change
 
 __all__ = [
@@ -148,7 +148,7 @@ def read_state(group: h5py.Group) -> dict[str, Any]:
         else:
             out[key] = val
     for key, obj in group.items():
-        out[key] = read_state(obj) if isinstance(obj, h5py.Group) else obj[()]
+        out[key] = read_state(obj) if isinstance(obj, h5py.Group) else read_data(obj)
     return out
 
 
@@ -174,6 +174,7 @@ def write_run(path: str | Path, rec: RunRecord) -> None:
             "grid_shape": np.asarray(rec.grid_shape, dtype=np.int64),
         }
         f.attrs.update(attrs)
+        f = checked(f)
         h = f.create_group("history")
         for key, (doc, unit) in HISTORY_KEYS.items():
             data = np.asarray(rec.history[key], dtype=_HISTORY_DTYPES.get(key, np.float64))
@@ -196,6 +197,9 @@ def write_run(path: str | Path, rec: RunRecord) -> None:
             cp.attrs["step"] = rec.steps
             cp.attrs["doc"] = "solver state after the last step of the history"
             write_state(cp.create_group("solver"), rec.state)
+            seal(cp)
+        for name in ("input", "history", "cycles"):
+            seal(f[name])
 
 
 def _open_run(path: str | Path) -> h5py.File:
@@ -205,11 +209,18 @@ def _open_run(path: str | Path) -> h5py.File:
 def read_record(path: str | Path, with_state: bool = True) -> RunRecord:
     """Read a run file back (the solver state too unless ``with_state`` is
     false).  A file that is not a run file is a
-    :class:`~flapcfd.config.ConfigError`."""
+    :class:`~flapcfd.config.ConfigError`; one whose histories, input or
+    checkpoint do not match their recorded checksums a
+    :class:`~flapcfd.io.h5.DamagedError` naming the damaged item (a file
+    written before checksums were recorded is read unverified)."""
     with _open_run(path) as f:
         a = f.attrs
+        for name in ("input", "history", "cycles"):
+            if name in f:
+                verify(f[name])
         state = None
         if with_state and "checkpoint" in f:
+            verify(f["checkpoint"])
             state = read_state(f["checkpoint/solver"])
         return RunRecord(
             case_text=h5_text(f["input/case"][()]),
