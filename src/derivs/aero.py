@@ -48,6 +48,11 @@ __all__ = [
 ProgressFn = Callable[[str], None]
 
 
+class EvaluationFailed(RuntimeError):
+    """An evaluation that cannot give a result (the flow diverged); the
+    message names the evaluation, where it failed and what the user can do."""
+
+
 class AeroModel(Protocol):
     """What the pipeline needs of an aerodynamic model.
 
@@ -299,12 +304,25 @@ class CFDAero:
                       motion=kinematics_for(self.case, point), threads=threads)
         if out.exists():
             try:
-                return run.run_case(case, restart=out, **common)
+                return self._run(run, point, out, case, dict(restart=out, **common))
             except (run.RestartMismatch, DamagedError, OSError) as exc:
                 if progress is not None:
                     progress(f"cannot continue the earlier attempt ({exc}); starting again")
                 out.unlink()
-        return run.run_case(case, initial_flow=restart, **common)
+        return self._run(run, point, out, case, dict(initial_flow=restart, **common))
+
+    def _run(self, run: Any, point: EvalPoint, out: Path, case: Case,
+             kw: dict[str, Any]) -> RunResult:
+        try:
+            return run.run_case(case, **kw)
+        except run.RunDiverged as exc:
+            cell = f", cell (i, j, k) = {exc.cell}" if exc.cell is not None else ""
+            raise EvaluationFailed(
+                f"the CFD run at {point.describe()} diverged at step {exc.step}{cell} "
+                f"({exc}); its run file {out} keeps its last good checkpoint. The runs "
+                "finished so far stay in the results file. What can help: a smaller time "
+                "step ([cfd] steps_per_cycle) or a finer grid level (both need another "
+                "--out), or a smaller [series] step if this is a series point") from None
 
     def settings(self) -> dict[str, Any]:
         """What identifies every run besides its point: the case's

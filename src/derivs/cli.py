@@ -1,15 +1,24 @@
 """The ``derivs`` command: verb subcommands that parse arguments and call
 the library API, nothing more.
 
-    derivs analyze FILE [--out results.h5] [--figures DIR] [--json]
+    derivs analyze FILE [--out results.h5] [--figures DIR] [--json] [--force]
     derivs run CASE [--level L] [--aero cfd|quasi-steady|...] [--out results.h5] [--json]
+               [--force]
     derivs report results.h5 [--out DIR] [--published FILE] [--no-figures]
+
+Inputs, options and output paths are checked before anything is computed or
+written.  An output path holding a file of another kind (not HDF5, or HDF5
+of another format) is refused unless ``--force`` is given; ``derivs analyze
+--out`` also refuses a pipeline's results file (it would drop its stored
+runs, equilibrium, series and fits) unless ``--force``.  A results file of
+``derivs run`` follows the resume rules (docs/pipeline.md).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from flapcfd.cli import dispatch
 from flapcfd.config import ConfigError
@@ -19,24 +28,40 @@ from derivs.aero import AERO_MODELS
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
     import json
-    from pathlib import Path
 
     from derivs.linear import analyze
     from derivs.resultsfile import load_derivative_set, stored_settings, write_results
     from derivs.linear_report import format_report, write_figures
 
+    from flapcfd.io.h5 import check_output
+
+    from derivs.resultsfile import FORMAT, open_results
+
     src = Path(args.file)
     if args.out and src.is_file() and Path(args.out).resolve() == src.resolve():
         raise ConfigError(f"{args.out}: is the input file; write the analysis to another file")
     dset = load_derivative_set(src)
-    analysis = analyze(dset, stored_settings(src))
+    settings = stored_settings(src)
+    if args.out:
+        out = check_output(args.out, FORMAT, force=args.force, what="derivs results file")
+        if out.exists() and not args.force:
+            with open_results(out) as f:
+                pipeline = [g for g in ("runs", "equilibrium", "series", "fits") if g in f]
+            if pipeline:
+                raise ConfigError(
+                    f"--out {out}: is a pipeline's results file; writing the analysis there "
+                    f"would drop its {', '.join(pipeline)} (write it to another file, or add "
+                    "--force to replace the file)")
+    figures = args.figures
+    if figures is None and args.out:
+        figures = str(Path(args.out).with_suffix("")) + "_figures"
+    if figures:
+        check_output(figures, None, folder=True, option="--figures")
+    analysis = analyze(dset, settings)
     written: list[str] = []
     if args.out:
         write_results(args.out, dset, analysis)
         written.append(args.out)
-    figures = args.figures
-    if figures is None and args.out:
-        figures = str(Path(args.out).with_suffix("")) + "_figures"
     if figures:
         written += [str(p) for p in write_figures(analysis, figures)]
     if args.json:
@@ -51,27 +76,81 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
-    from pathlib import Path
+def _stored_runs(out: Path) -> str:
+    """How many finished runs ``out`` keeps, as words."""
+    from derivs.resultsfile import open_results, run_keys
 
-    from derivs.aero import make_model
+    try:
+        with open_results(out) as f:
+            n = len(run_keys(f))
+    except (ConfigError, OSError):
+        return f"{out} holds no finished runs"
+    return f"the {n} finished run(s) stored in {out} are kept"
+
+
+def _resume_command(args: argparse.Namespace, out: Path) -> str:
+    import shlex
+
+    argv = ["derivs", "run", args.case]
+    if args.level:
+        argv += ["--level", args.level]
+    argv += ["--aero", args.aero, "--out", str(out)]
+    return shlex.join(argv)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+
+    from flapcfd.io.h5 import WriteFailed, check_output, file_format
+    from flapcfd.mesh.grid import get_level
+
+    from derivs.aero import EvaluationFailed, make_model
     from derivs.case import load_derivs_case
     from derivs.parallel import PipelineError, mpi_world
     from derivs.pipeline import default_output, run_pipeline, with_level
+    from derivs.resultsfile import FORMAT
     from derivs.store import StoreLockedError, StoreMismatchError
     from derivs.trim import TrimError
 
     comm = mpi_world()
     rank = 0 if comm is None else comm.Get_rank()
+    # everything is checked before a file is created
+    dcase = with_level(load_derivs_case(args.case), args.level)
+    if args.aero == "cfd" or args.level:
+        try:
+            get_level(dcase.case["cfd"]["level"])
+        except ConfigError as exc:
+            opt = f"--level {args.level}" if args.level else f"{args.case}: cfd.level"
+            raise ConfigError(f"{opt}: {exc}") from None
+    out = Path(args.out) if args.out else default_output(dcase.name, args.aero, args.level)
+    check_output(out, FORMAT, force=args.force, what="derivs results file")
+    runs_dir = out.with_suffix(".runs")
+    check_output(runs_dir, None, folder=True, option="--out")
+    if args.force and rank == 0 and out.exists() and file_format(out) != FORMAT:
+        out.unlink()
+    runs_existed = runs_dir.exists()
+    model = make_model(args.aero, dcase.case, args.level, runs_dir)
     try:
-        dcase = with_level(load_derivs_case(args.case), args.level)
-        out = Path(args.out) if args.out else default_output(dcase.name, args.aero, args.level)
-        model = make_model(args.aero, dcase.case, args.level, out.with_suffix(".runs"))
         result = run_pipeline(dcase, model, out, comm=comm)
-    except (StoreLockedError, StoreMismatchError, TrimError, PipelineError) as exc:
+    except (StoreLockedError, StoreMismatchError, TrimError, PipelineError,
+            EvaluationFailed) as exc:
         if rank == 0:
             print(f"derivs: error: {exc}", file=sys.stderr)
         return 1
+    except WriteFailed as exc:
+        if rank == 0:
+            print(f"derivs: error: {exc}; {_stored_runs(out)}: free some space and run the "
+                  f"same command again to resume ({_resume_command(args, out)})",
+                  file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        if rank == 0:
+            print(f"derivs run: interrupted; {_stored_runs(out)} (a CFD run cut short "
+                  f"continues from its checkpoint in {runs_dir}). To resume, run the same "
+                  f"command again:\n  {_resume_command(args, out)}", file=sys.stderr)
+        return 130
+    finally:
+        if rank == 0 and not runs_existed and runs_dir.is_dir() and not any(runs_dir.iterdir()):
+            runs_dir.rmdir()
     if result is None:  # a worker rank
         return 0
     print(result.to_json() if args.json else result.text_summary(), end="\n" if args.json else "")
@@ -79,8 +158,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from derivs.report import write_report
 
+    from flapcfd.io.h5 import check_output
+
+    from derivs.report import default_report_dir, write_report
+
+    folder = Path(args.out) if args.out else default_report_dir(Path(args.results))
+    check_output(folder, None, folder=True)
     path = write_report(args.results, args.out, args.published, figures=not args.no_figures)
     print(f"wrote {path}")
     return 0
@@ -101,6 +185,8 @@ def build_parser() -> argparse.ArgumentParser:
         "'_figures')",
     )
     a.add_argument("--json", action="store_true", help="print a JSON summary to stdout")
+    a.add_argument("--force", action="store_true",
+                   help="replace an --out file of another kind, or a pipeline's results file")
     a.set_defaults(func=_cmd_analyze)
 
     r = sub.add_parser("run", help="trim, series, derivatives and analysis from a case")
@@ -112,6 +198,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="results HDF5 file, also the run store a killed run resumes from "
                         "(default: results/<case>-<aero>[-<level>].h5)")
     r.add_argument("--json", action="store_true", help="print a JSON summary to stdout")
+    r.add_argument("--force", action="store_true",
+                   help="replace an --out file of another kind (not a derivs results file)")
     r.set_defaults(func=_cmd_run)
 
     rep = sub.add_parser("report", help="write a report with figures from a results file")
@@ -138,9 +226,11 @@ def main(argv: list[str] | None = None) -> int:
     int
         Exit status: 0 on success; 1 when ``run`` fails (another pipeline
         writes the file, the file holds runs of other settings, the trim did
-        not converge, an evaluation failed, the model is not available); 2
-        for an error in an input file (naming the file and key).  The error
-        is one line on standard error.
+        not converge, an evaluation failed or diverged, the model is not
+        available, a file cannot be written); 2 for an error in an input
+        file, an option or an output path (naming the file and key); 130
+        when ``run`` was interrupted (the message gives the command that
+        resumes it).  The error is one line on standard error.
     """
     return dispatch(build_parser(), argv)
 

@@ -19,7 +19,7 @@ from typing import Any
 from flapcfd.results import RunResult
 from flapcfd.threads import pool_size
 
-from derivs.aero import AeroModel
+from derivs.aero import AeroModel, EvaluationFailed
 from derivs.problem import EvalPoint
 
 __all__ = ["PipelineError", "mpi_world", "evaluation_threads", "SerialExecutor", "MPIExecutor",
@@ -143,6 +143,8 @@ class MPIExecutor:
                                                                    f"{label}: {line}"),
                     threads=threads)
                 msg = ("ok", point, label, result, time.monotonic() - t0)
+            except EvaluationFailed as exc:  # its message says all
+                msg = ("error", point, label, str(exc), 0.0)
             except Exception:
                 msg = ("error", point, label, traceback.format_exc(), 0.0)
             comm.send(msg, dest=0, tag=_TAG_RESULT)

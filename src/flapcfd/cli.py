@@ -1,9 +1,13 @@
 """The ``flapcfd`` command: verb subcommands that parse arguments and call
 the library API, nothing more.
 
-    flapcfd grid CASE --level L [--out grid.h5] [--plot3d P] [--png P]
+    flapcfd grid CASE --level L [--out grid.h5] [--plot3d P] [--png P] [--force]
     flapcfd run  CASE --level L [--cycles N] [--out run.h5] [--restart run.h5]
-                 [--initial-flow other.h5] [--fields-at 0.25,0.5 [--fields-out P]]
+                 [--initial-flow other.h5] [--fields-at 0.25,0.5 [--fields-out P]] [--force]
+
+Every option, the case and the grid level are checked before anything is
+computed or written; an output path that holds a file of another kind (not
+HDF5, or HDF5 of another format) is refused unless ``--force`` is given.
 """
 
 from __future__ import annotations
@@ -24,9 +28,19 @@ def _cmd_grid(args: argparse.Namespace) -> int:
     from flapcfd.mesh.quality import format_quality, quality
     from flapcfd.mesh.metrics import compute_metrics
 
+    from flapcfd.io.gridfile import GRID_FORMAT
+    from flapcfd.io.h5 import check_output
+    from flapcfd.mesh.grid import get_level
+
     case = load_case(args.case)
+    level = get_level(args.level or case["cfd"]["level"])
+    if args.out:
+        check_output(args.out, GRID_FORMAT, force=args.force, what="flapcfd grid file")
+    for opt, path in (("--plot3d", args.plot3d), ("--png", args.png)):
+        if path:
+            check_output(path, None, force=True, option=opt)
     wing = Wing.from_case(case)
-    grid = build_grid(case, args.level or case["cfd"]["level"])
+    grid = build_grid(case, level)
     m, err = wing.planform.moments, wing.planform.errors()
     print(
         f"planform ({wing.planform.kind}): S = {m['S']:.5f} c^2 ({100 * err['S']:+.3f} %), "
@@ -72,13 +86,33 @@ def _whole(lo: int) -> Callable[[str], int]:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from functools import partial
+    from pathlib import Path
 
     from flapcfd.case import load_case
     from flapcfd.solver.run import RunDiverged, RunInterrupted, run_case
 
+    from flapcfd.io.h5 import check_output
+    from flapcfd.io.runfile import RUN_FORMAT
+    from flapcfd.mesh.grid import get_level
+
     if args.fields_at and not (args.fields_out or args.out or args.restart):
         raise ConfigError("--fields-at needs --fields-out or --out")
+    if args.restart and args.initial_flow:
+        raise ConfigError("--restart and --initial-flow exclude each other: --restart "
+                          "continues a run file's own run, --initial-flow starts a new run "
+                          "from another run's flow")
     case = load_case(args.case)
+    get_level(args.level or case["cfd"]["level"])
+    for opt, path in (("--restart", args.restart), ("--initial-flow", args.initial_flow)):
+        if path and not Path(path).is_file():
+            raise ConfigError(f"{opt} {path}: run file not found")
+    out = args.out or args.restart
+    if out:
+        check_output(out, RUN_FORMAT, force=args.force, what="flapcfd run file")
+    if args.fields_at:
+        prefix = args.fields_out or str(Path(out).with_suffix("")) + "_fields"
+        check_output(prefix + ".h5", "flapcfd-fields", force=args.force,
+                     option="--fields-out", what="flapcfd flow-field file")
     try:
         res = run_case(
             case, level=args.level, cycles=args.cycles, out=args.out, restart=args.restart,
@@ -111,6 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--out", help="write the grid to this HDF5 file")
     g.add_argument("--plot3d", help="also write a PLOT3D whole-format ASCII grid")
     g.add_argument("--png", help="draw planform and grid slices to this PNG")
+    g.add_argument("--force", action="store_true",
+                   help="replace an --out file of another kind (not a grid file)")
     g.set_defaults(func=_cmd_grid)
 
     r = sub.add_parser("run", help="run the flow solver through the case's kinematics")
@@ -139,6 +175,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="use at most N numba threads (default 0: all of NUMBA_NUM_THREADS; "
                    "grids below 16384 cells run on one); the log says how many ran")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
+    r.add_argument("--force", action="store_true",
+                   help="replace an --out (or flow-field) file of another kind (not a run "
+                        "file); a run file at --out is replaced (or, with --restart, "
+                        "continued) in any case")
     r.set_defaults(func=_cmd_run)
     return p
 

@@ -33,7 +33,7 @@ from flapcfd.config import CommandError, ConfigError
 from flapcfd.io.provenance import h5_text
 
 __all__ = ["atomic_h5", "open_h5", "checked", "seal", "verify", "content_hash", "read_data",
-           "DamagedError", "WriteFailed", "check_output", "HASH_ATTR"]
+           "DamagedError", "WriteFailed", "check_output", "file_format", "HASH_ATTR"]
 
 #: The attribute that holds a group's content hash.
 HASH_ATTR = "sha256"
@@ -257,16 +257,26 @@ def check_output(path: str | Path, format: str | None, *, force: bool = False,
                           "refusing to overwrite it (choose another path, or add --force to "
                           "replace it)")
     if format is not None:
-        try:
-            with h5py.File(path, "r") as f:
-                kind = h5_text(f.attrs.get("format", ""))
-        except OSError:
-            kind = "unreadable"
+        kind = file_format(path)
         if kind != format:
             raise ConfigError(f"{option} {path}: holds a file of another kind (format = "
                               f"{kind!r}, not a {what}); refusing to overwrite it (choose "
                               "another path, or add --force to replace it)")
     return path
+
+
+def file_format(path: str | Path) -> str | None:
+    """The ``format`` attribute of an existing HDF5 file (``""`` when it has
+    none, ``"unreadable"`` when HDF5 cannot open it); ``None`` when ``path``
+    is not an HDF5 file."""
+    path = Path(path)
+    if not path.is_file() or not h5py.is_hdf5(path):
+        return None
+    try:
+        with h5py.File(path, "r") as f:
+            return h5_text(f.attrs.get("format", ""))
+    except OSError:
+        return "unreadable"
 
 
 _DISK = {errno.ENOSPC: "the disk is full", errno.EFBIG: "a file-size limit was reached",

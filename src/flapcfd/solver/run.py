@@ -804,7 +804,7 @@ def run_case(
         file) when one was written.
     """
     if restart is not None and initial_flow is not None:
-        raise ValueError("give restart or initial_flow, not both")
+        raise ConfigError("give restart or initial_flow, not both")
     if out is None and restart is not None:
         out = restart
     r = CfdRun(case, level, out=out, progress=progress, progress_every=progress_every,
