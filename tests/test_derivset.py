@@ -195,6 +195,7 @@ def test_results_file_errors(tmp_path, published):
         g = f["derivatives"]
         g["stability"][3] = np.nan
         del g.attrs["g_plus"]
+        del g.attrs["sha256"]  # a set written by other means, without a checksum
     with pytest.raises(ConfigError, match=r"derivatives/stability: Xw not finite"):
         read_derivative_set_h5(broken)
     with h5py.File(broken, "a") as f:

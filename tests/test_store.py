@@ -143,7 +143,10 @@ def test_kill_during_a_write_loses_nothing_finished(tmp_path, model, repo_root):
     """)
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     assert proc.returncode == -signal.SIGKILL, proc.stderr
-    assert (tmp_path / "r.h5.tmp").exists() and (tmp_path / "r.h5.lock").exists()
+    # the transaction is built in memory: the temporary file exists only while
+    # its image is written out at the end
+    assert (tmp_path / "r.h5.lock").exists()
+    (tmp_path / "r.h5.tmp").write_bytes(b"a write cut short")  # as if killed then
     with pytest.warns(UserWarning, match="no longer running"):
         store = _open(path)
     with store:

@@ -52,6 +52,10 @@ __all__ = [
     "derivative_set_from_text",
 ]
 
+#: The largest magnitude of a derivative taken as plausible (non-dimensional
+#: derivatives of a hovering insect are of order 0.01 to 10).
+DERIVATIVE_LIMIT = 1e4
+
 #: The scaling quantities of docs/method.md §2 / §10.
 INSECT_NAMES = ("m_plus", "Iy_plus", "g_plus", "wingbeat_frequency_hz")
 
@@ -71,15 +75,15 @@ F = Field
 _INSECT = Table(
     "Scaling of the equations of motion (docs/method.md §2): give all four numbers, or `case`.",
     {
-        "m_plus": F("float", "non-dimensional mass m+", default=None, lo=0, lo_open=True),
+        "m_plus": F("float", "non-dimensional mass m+", default=None, lo=0.1, hi=1e5),
         "Iy_plus": F(
             "float", "non-dimensional pitch moment of inertia about the CM Iy+", default=None,
-            lo=0, lo_open=True,
+            lo=1e-3, hi=1e5,
         ),
-        "g_plus": F("float", "non-dimensional gravity g t_w / U", default=None, lo=0),
+        "g_plus": F("float", "non-dimensional gravity g t_w / U", default=None, lo=0, hi=10),
         "wingbeat_frequency_hz": F(
             "float", "wing-beat frequency n (converts wing beats to seconds)", default=None,
-            lo=0, lo_open=True, unit="Hz",
+            lo=0, hi=2000, lo_open=True, unit="Hz",
         ),
         "case": F(
             "str", "case file (path relative to this file) from which m+, Iy+, g+ and n "
@@ -99,14 +103,16 @@ SCHEMA: dict[str, Table] = {
     "insect": _INSECT,
     "stability": Table(
         "Stability derivatives (non-dimensional, docs/method.md §4, §9).",
-        {n: F("float", _derivative_doc(n)) for n in STABILITY_NAMES},
+        {n: F("float", _derivative_doc(n), lo=-DERIVATIVE_LIMIT, hi=DERIVATIVE_LIMIT)
+         for n in STABILITY_NAMES},
     ),
 }
 CONTROL_SCHEMA: dict[str, Table] = {
     "control": Table(
         "Control derivatives per radian (docs/method.md §9); optional: without them the analysis "
         "stops after the modes.",
-        {n: F("float", _derivative_doc(n), unit="1/rad") for n in CONTROL_NAMES},
+        {n: F("float", _derivative_doc(n), unit="1/rad", lo=-DERIVATIVE_LIMIT,
+              hi=DERIVATIVE_LIMIT) for n in CONTROL_NAMES},
     ),
 }
 

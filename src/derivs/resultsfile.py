@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING, Any
 import h5py
 import numpy as np
 
-from flapcfd.config import ConfigError, read_toml
+from flapcfd.config import ConfigError, read_toml, validate
 from flapcfd.io.h5 import atomic_h5, checked, open_h5, seal, verify
 from flapcfd.io.provenance import h5_text, read_stamp, stamp
 from flapcfd.results import RunResult
@@ -47,6 +47,8 @@ from flapcfd.results import RunResult
 from derivs import __version__
 from derivs.derivset import (
     CONTROL_NAMES,
+    CONTROL_SCHEMA,
+    SCHEMA,
     INSECT_NAMES,
     STABILITY_NAMES,
     DerivativeSet,
@@ -566,9 +568,15 @@ def read_derivatives(f: h5py.File, group: str = "derivatives",
     missing = [k for k in INSECT_NAMES if k not in g.attrs]
     if missing:
         raise ConfigError(f"{where}: missing attribute(s) {', '.join(missing)}")
+    control = table("control", CONTROL_NAMES)
+    # the ranges of a derivative-set file apply to a stored set too
+    validate({"insect": {k: float(g.attrs[k]) for k in INSECT_NAMES}, "stability": stability},
+             SCHEMA, where)
+    if control is not None:
+        validate({"control": control}, CONTROL_SCHEMA, where)
     return DerivativeSet(
         stability=stability,
-        control=table("control", CONTROL_NAMES),
+        control=control,
         **{k: float(g.attrs[k]) for k in INSECT_NAMES},
         name=h5_text(g.attrs.get("name", "")),
         description=h5_text(g.attrs.get("description", "")),

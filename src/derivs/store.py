@@ -6,10 +6,12 @@ attributes, C_V, C_H, C_M histories and cycle means as datasets), keyed by
 resumes without redoing finished runs.
 
 Crash safety: the file on disk is only ever replaced whole.  A
-:meth:`RunStore.transaction` copies the results file to ``<file>.tmp``,
-writes there, closes, syncs and renames it over the results file
-(``os.replace`` is atomic), so a kill at any instant leaves either the file
-before or the file after the write, never a half-written run.
+:meth:`RunStore.transaction` builds the new file in memory from the results
+file, writes its image to ``<file>.tmp``, syncs and renames it over the
+results file (``os.replace`` is atomic; :func:`flapcfd.io.h5.atomic_h5`), so
+a kill at any instant leaves either the file before or the file after the
+write, never a half-written run, and a write that fails (a full disk) leaves
+the file as it was.
 
 One writer at a time: the store holds ``<file>.lock`` (pid, host, start time
 of the process) while open.  A second writer is refused with

@@ -57,16 +57,18 @@ CASE_SCHEMA: dict[str, Table] = {
     "insect": Table(
         "Morphology (docs/method.md §2).",
         {
-            "mass_mg": F("float", "body mass m", lo=0, lo_open=True, unit="mg"),
-            "wing_length_mm": F("float", "wing length R", lo=0, lo_open=True, unit="mm"),
-            "mean_chord_mm": F("float", "mean chord c = S/R", lo=0, lo_open=True, unit="mm"),
-            "wing_area_mm2": F("float", "area of one wing S", lo=0, lo_open=True, unit="mm^2"),
+            "mass_mg": F("float", "body mass m", lo=0, hi=1e5, lo_open=True, unit="mg"),
+            "wing_length_mm": F("float", "wing length R", lo=0, hi=300, lo_open=True, unit="mm"),
+            "mean_chord_mm": F("float", "mean chord c = S/R", lo=0, hi=200, lo_open=True,
+                               unit="mm"),
+            "wing_area_mm2": F("float", "area of one wing S", lo=0, hi=6e4, lo_open=True,
+                               unit="mm^2"),
             "r2_over_R": F("float", "radius of second moment of wing area over R", lo=0.3, hi=0.8),
             "free_body_angle_deg": F("float", "free body angle chi0", lo=0, hi=90, unit="deg"),
-            "body_length_over_R": F("float", "body length lb over R", lo=0, lo_open=True),
+            "body_length_over_R": F("float", "body length lb over R", lo=0, hi=20, lo_open=True),
             "l1_over_lb": F("float", "hinge-to-CM distance l1 over lb", lo=0, hi=1),
             "Ib_kg_m2": F(
-                "float", "pitch moment of inertia about the wing-root axis", lo=0,
+                "float", "pitch moment of inertia about the wing-root axis", lo=0, hi=1e-2,
                 lo_open=True, unit="kg m^2",
             ),
         },
@@ -104,7 +106,8 @@ CASE_SCHEMA: dict[str, Table] = {
         {
             "stroke_amplitude_deg": F("float", "stroke amplitude Phi", lo=0, hi=180, lo_open=True,
                                       unit="deg"),
-            "frequency_hz": F("float", "wing-beat frequency n", lo=0, lo_open=True, unit="Hz"),
+            "frequency_hz": F("float", "wing-beat frequency n", lo=0, hi=2000, lo_open=True,
+                              unit="Hz"),
             "flip_fraction": F(
                 "float", "flip duration as a fraction of the cycle", default=0.25, lo=0, hi=0.5,
                 lo_open=True,
@@ -151,13 +154,13 @@ CASE_SCHEMA: dict[str, Table] = {
     "fluid": Table(
         "Fluid and gravity.",
         {
-            "density_kg_m3": F("float", "air density rho", default=1.23, lo=0, lo_open=True,
-                               unit="kg/m^3"),
+            "density_kg_m3": F("float", "air density rho (up to a liquid's, for a robotic wing)",
+                               default=1.23, lo=0, hi=2000, lo_open=True, unit="kg/m^3"),
             "gravity_m_s2": F("float", "gravitational acceleration g", default=9.81, lo=0,
-                              unit="m/s^2"),
+                              hi=100, unit="m/s^2"),
             "kinematic_viscosity_m2_s": F(
-                "float", "kinematic viscosity nu [model choice]", default=1.5e-5, lo=0,
-                lo_open=True, unit="m^2/s",
+                "float", "kinematic viscosity nu [model choice]", default=1.5e-5, lo=1e-8,
+                hi=1e-2, unit="m^2/s",
             ),
         },
         optional=True,
@@ -168,19 +171,20 @@ CASE_SCHEMA: dict[str, Table] = {
             "level": F("str", "grid level, defined in grids/levels.toml", default="coarse"),
             "steps_per_cycle": F(
                 "int", "physical time steps per wing beat; 0 takes the level's value", default=0,
-                lo=0,
+                lo=0, hi=100000,
             ),
-            "max_cycles": F("int", "stop after this many cycles", default=8, lo=1),
-            "min_cycles": F("int", "run at least this many cycles", default=2, lo=1),
+            "max_cycles": F("int", "stop after this many cycles", default=8, lo=1, hi=10000),
+            "min_cycles": F("int", "run at least this many cycles", default=2, lo=1, hi=10000),
             "periodic_tolerance": F(
                 "float", "periodic when successive cycle means of X+, Z+, M+ differ by less",
                 default=0.005, lo=0, lo_open=True,
             ),
             "beta": F(
-                "float", "artificial-compressibility parameter", default=10.0, lo=0, lo_open=True
+                "float", "artificial-compressibility parameter", default=10.0, lo=0, hi=1e4,
+                lo_open=True,
             ),
             "max_subiterations": F("int", "pseudo-time sub-iterations per step at most",
-                                   default=30, lo=1),
+                                   default=30, lo=1, hi=100000),
             "residual_drop": F(
                 "float", "sub-iterate until the residual and div u dropped by this factor",
                 default=1e-2, lo=0, hi=1, lo_open=True, hi_open=True,
@@ -198,16 +202,22 @@ CASE_SCHEMA: dict[str, Table] = {
                 "cos(cd_rate alpha - cd_phase); 'table': coefficient_table", default="fit",
                 choices=("fit", "table"),
             ),
-            "cl_offset": F("float", "lift fit: constant term", default=DICKINSON_1999_LIFT[0]),
-            "cl_amplitude": F("float", "lift fit: amplitude", default=DICKINSON_1999_LIFT[1]),
-            "cl_rate": F("float", "lift fit: factor of alpha", default=DICKINSON_1999_LIFT[2]),
+            "cl_offset": F("float", "lift fit: constant term", default=DICKINSON_1999_LIFT[0],
+                             lo=-100, hi=100),
+            "cl_amplitude": F("float", "lift fit: amplitude", default=DICKINSON_1999_LIFT[1],
+                             lo=-100, hi=100),
+            "cl_rate": F("float", "lift fit: factor of alpha", default=DICKINSON_1999_LIFT[2],
+                             lo=-100, hi=100),
             "cl_phase_deg": F("float", "lift fit: phase", default=DICKINSON_1999_LIFT[3],
-                              unit="deg"),
-            "cd_offset": F("float", "drag fit: constant term", default=DICKINSON_1999_DRAG[0]),
-            "cd_amplitude": F("float", "drag fit: amplitude", default=DICKINSON_1999_DRAG[1]),
-            "cd_rate": F("float", "drag fit: factor of alpha", default=DICKINSON_1999_DRAG[2]),
+                              lo=-360, hi=360, unit="deg"),
+            "cd_offset": F("float", "drag fit: constant term", default=DICKINSON_1999_DRAG[0],
+                             lo=-100, hi=100),
+            "cd_amplitude": F("float", "drag fit: amplitude", default=DICKINSON_1999_DRAG[1],
+                             lo=-100, hi=100),
+            "cd_rate": F("float", "drag fit: factor of alpha", default=DICKINSON_1999_DRAG[2],
+                             lo=-100, hi=100),
             "cd_phase_deg": F("float", "drag fit: phase", default=DICKINSON_1999_DRAG[3],
-                              unit="deg"),
+                              lo=-360, hi=360, unit="deg"),
             "coefficient_table": F(
                 "table", "rows [alpha_deg, CL, CD], alpha increasing from 0 to 90, linearly "
                 "interpolated, for curves = 'table'", default=[],
@@ -225,9 +235,10 @@ CASE_SCHEMA: dict[str, Table] = {
                 "local chord behind the leading edge", default=0.25, lo=0, hi=1,
             ),
             "blade_elements": F(
-                "int", "spanwise blade elements (Gauss-Legendre)", default=40, lo=4
+                "int", "spanwise blade elements (Gauss-Legendre)", default=40, lo=4, hi=10000
             ),
-            "samples_per_cycle": F("int", "time samples per wing beat", default=240, lo=16),
+            "samples_per_cycle": F("int", "time samples per wing beat", default=240, lo=16,
+                                   hi=100000),
         },
         optional=True,
     ),
@@ -369,6 +380,52 @@ def reference_quantities(t: dict[str, dict[str, Any]]) -> Reference:
     )
 
 
+#: Plausible ranges of the derived quantities (docs/method.md §2, §4), with
+#: the inputs each follows from: outside them no model of this project
+#: applies, and the numbers would overflow or make the analysis degenerate.
+_DERIVED = (
+    ("Re", "the Reynolds number Re = c U / nu", 1.0, 1e5,
+     ("insect.mean_chord_mm", "insect.wing_length_mm", "insect.r2_over_R",
+      "kinematics.stroke_amplitude_deg", "kinematics.frequency_hz",
+      "fluid.kinematic_viscosity_m2_s")),
+    ("tau_c", "the cycle in CFD time tau_c = U t_w / c", 0.5, 200.0,
+     ("kinematics.stroke_amplitude_deg", "insect.r2_over_R", "insect.wing_length_mm",
+      "insect.mean_chord_mm")),
+    ("m_plus", "the non-dimensional mass m+", 0.1, 1e5,
+     ("insect.mass_mg", "fluid.density_kg_m3", "insect.wing_area_mm2",
+      "kinematics.stroke_amplitude_deg", "kinematics.frequency_hz", "insect.r2_over_R",
+      "insect.wing_length_mm")),
+    ("Iy_plus", "the non-dimensional pitch moment of inertia Iy+", 1e-3, 1e5,
+     ("insect.Ib_kg_m2", "insect.mass_mg", "insect.l1_over_lb", "insect.body_length_over_R",
+      "fluid.density_kg_m3", "insect.wing_area_mm2", "insect.mean_chord_mm",
+      "kinematics.frequency_hz")),
+    ("g_plus", "the non-dimensional gravity g+ = g t_w / U", 0.0, 10.0,
+     ("fluid.gravity_m_s2", "kinematics.frequency_hz", "kinematics.stroke_amplitude_deg",
+      "insect.r2_over_R", "insect.wing_length_mm")),
+    ("W_plus", "the non-dimensional weight W+ = m g / (1/2 rho U^2 St)", 0.0, 100.0,
+     ("insect.mass_mg", "fluid.gravity_m_s2", "fluid.density_kg_m3", "insect.wing_area_mm2",
+      "kinematics.frequency_hz", "kinematics.stroke_amplitude_deg")),
+)
+
+
+def _check_derived(t: dict[str, dict[str, Any]], source: str) -> Reference:
+    """The reference quantities, each finite and within its plausible range
+    (:data:`_DERIVED`); a ConfigError names the quantity and its inputs."""
+    try:
+        ref = reference_quantities(t)
+    except (ZeroDivisionError, OverflowError) as exc:
+        raise ConfigError(f"{source}: the reference quantities cannot be computed ({exc}): "
+                          "check [insect], [kinematics] and [fluid]") from None
+    for attr, what, lo, hi, inputs in _DERIVED:
+        v = getattr(ref, attr)
+        if not (math.isfinite(v) and lo <= v <= hi):
+            given = ", ".join(f"{k} = {t[k.split('.')[0]][k.split('.')[1]]!r}" for k in inputs)
+            raise ConfigError(
+                f"{source}: {what} = {v:.4g} is outside the plausible range [{lo:g}, {hi:g}]; "
+                f"it follows from {given}")
+    return ref
+
+
 def _check_consistency(t: dict[str, dict[str, Any]], source: str) -> None:
     ins = t["insect"]
     cbar = ins["wing_area_mm2"] / ins["wing_length_mm"]
@@ -391,6 +448,7 @@ def _check_consistency(t: dict[str, dict[str, Any]], source: str) -> None:
             )
     elif w["planform_table"]:
         raise ConfigError(f"{source}: wing.planform_table is given but wing.planform = 'beta'")
+    _check_derived(t, source)
     kin, ctl = t["kinematics"], t["controls"]
     for k_a, sign in (("alpha_d_deg", 1.0), ("alpha_u_deg", -1.0)):
         a = kin[k_a] + ctl["delta_alpha1_deg"] + sign * ctl["delta_alpha2_deg"]

@@ -19,7 +19,8 @@ from pathlib import Path
 from typing import Any
 
 __all__ = [
-    "ConfigError", "CommandError", "Field", "Table", "validate", "read_toml", "parse_toml", "dump_toml",
+    "ConfigError", "CommandError", "Field", "Table", "validate", "read_toml", "parse_toml",
+    "dump_toml",
     "schema_doc",
 ]
 

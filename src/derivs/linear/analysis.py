@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from flapcfd.config import ConfigError
+
 from derivs.derivset import DerivativeSet
 from derivs.linear.controllability import Controllability, controllability
 from derivs.linear.design import (
@@ -32,6 +34,19 @@ from derivs.linear.response import Response, response
 from derivs.linear.settings import AnalysisSettings
 
 __all__ = ["LinearAnalysis", "analyze"]
+
+
+def _degeneracies(dset: DerivativeSet, model: LinearModel) -> list[str]:
+    """Notes on what makes the set degenerate (the steps it leaves out
+    follow in the notes of :func:`analyze`)."""
+    notes = []
+    if not np.any(dset.stability_array()):
+        notes.append("degenerate set: every stability derivative is zero (the modes are "
+                     "those of gravity alone; A is defective)")
+    if dset.control is not None and not np.any(dset.control_array()):
+        notes.append("degenerate set: every control derivative is zero (no control moves "
+                     "the insect: controllability is nil and no design can be made)")
+    return notes
 
 
 @dataclass(frozen=True)
@@ -140,8 +155,11 @@ def analyze(dset: DerivativeSet, settings: AnalysisSettings | None = None) -> Li
     """
     settings = settings or AnalysisSettings()
     model = LinearModel.from_derivatives(dset)
+    notes: list[str] = _degeneracies(dset, model)
+    if not np.isfinite(model.A).all() or (model.B is not None and not np.isfinite(model.B).all()):
+        raise ConfigError(f"{dset.source or dset.name}: the system matrices are not finite "
+                          "(derivatives too large for the scaling m+, Iy+)")
     modes = eigen_modes(model.A, model.wingbeat_frequency_hz)
-    notes: list[str] = []
     try:
         modal = modal_decomposition(model, modes, settings.authority_threshold)
     except np.linalg.LinAlgError as exc:
@@ -152,7 +170,12 @@ def analyze(dset: DerivativeSet, settings: AnalysisSettings | None = None) -> Li
     if model.B is None:
         notes.append("no control derivatives: controllability and designs left out")
     else:
-        ctrl = controllability(model, modes, settings.rank_rtol, settings.authority_threshold)
+        try:
+            ctrl = controllability(model, modes, settings.rank_rtol,
+                                   settings.authority_threshold)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            notes.append(f"controllability left out: {exc} (A is defective: its eigenvectors "
+                         "do not span the state space)")
         makers = [
             (f"{v}+{lg}", lambda v=v, lg=lg: decoupled_design(model, v, lg, settings))
             for v, lg in DECOUPLED_PAIRS
@@ -166,9 +189,14 @@ def analyze(dset: DerivativeSet, settings: AnalysisSettings | None = None) -> Li
                 designs[name] = make()
             except DesignError as exc:
                 notes.append(f"design {name} left out: {exc}")
+            except (np.linalg.LinAlgError, ValueError) as exc:
+                notes.append(f"design {name} left out: the problem is degenerate ({exc})")
     responses = {"open_loop": response(model, settings)}
-    for name, d in designs.items():
-        responses[name] = response(model, settings, d)
+    for name, d in list(designs.items()):
+        try:
+            responses[name] = response(model, settings, d)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            notes.append(f"response {name} left out: {exc}")
     return LinearAnalysis(
         name=dset.name, settings=settings, model=model, modes=modes, modal=modal,
         controllability=ctrl, designs=designs, responses=responses, notes=tuple(notes),

@@ -20,7 +20,6 @@ import contextlib
 import errno
 import hashlib
 import os
-import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -328,33 +327,41 @@ def open_h5(path: str | Path, format: str | None, mode: str = "r", *,
 
 @contextlib.contextmanager
 def atomic_h5(path: str | Path, update: bool = False) -> Iterator[h5py.File]:
-    """Open ``<path>.tmp`` for writing; on success flush it to disk and
-    rename it to ``path``.
+    """Open a new file for writing; on success write it to ``<path>.tmp``,
+    flush that to disk and rename it to ``path``.
 
-    With ``update`` the temporary file starts as a copy of an existing
-    ``path`` (opened for appending), so the body adds to the file's content.
-    If the body raises (a crash, an interrupt), the temporary file is removed
-    and an existing ``path`` is left exactly as it was.
+    The file is built in memory (HDF5's core driver, no backing store) and
+    written to disk by plain file I/O only once the body has finished, so a
+    write that fails (a full disk, a file-size limit) fails outside HDF5
+    and leaves no half-flushed HDF5 objects behind.  With ``update`` the
+    file starts as a copy of an existing ``path``, so the body adds to the
+    file's content.  If the body raises (a crash, an interrupt), nothing is
+    written and an existing ``path`` is left exactly as it was.
 
-    A failure to write (a full disk, a file-size limit: an ``OSError`` from
-    HDF5 or the copy) is a :class:`WriteFailed` naming the file and saying
-    that it was left as it was.
+    A failure to write (an ``OSError``) is a :class:`WriteFailed` naming the
+    file and saying that it was left as it was.
     """
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     try:
         if update and path.exists():
-            shutil.copyfile(path, tmp)
-        with h5py.File(tmp, "a" if update else "w") as f:
+            f = h5py.File(path, "r+", driver="core", backing_store=False)
+        else:
+            f = h5py.File(tmp, "w", driver="core", backing_store=False)
+        with f:
             yield f
-        with open(tmp, "rb+") as fh:
+            f.flush()
+            image = f.id.get_file_image()
+        with open(tmp, "wb") as fh:
+            fh.write(image)
+            fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except OSError as exc:
         tmp.unlink(missing_ok=True)
         kept = "left as it was" if path.exists() else "not written"
-        raise WriteFailed(f"{path}: cannot write it: {_why(exc)} ({exc}); the file was "
-                          f"{kept}") from exc
+        raise WriteFailed(f"{path}: cannot write it: {_why(exc)} ({exc.strerror or exc}); the "
+                          f"file was {kept}") from exc
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
