@@ -177,3 +177,49 @@ def test_restart_from_a_damaged_checkpoint_is_refused(case_file, tmp_path, monke
     assert str(out) in err and "checkpoint" in err and "damaged" in err
     # the histories are covered too
     assert np.isfinite(read_record(tmp_path / "r.h5", with_state=False).history["CV"]).all()
+
+
+def test_changed_root_attributes_of_a_run_file(case_file, tmp_path, monkeypatch):
+    monkeypatch.setattr(flapcfd.solver.run, "make_setup", fake_factory())
+    out = tmp_path / "r.h5"
+    assert flapcfd_main(["run", str(case_file), "--cycles", "1", "--out", str(out),
+                         "--quiet"]) == 0
+    with h5py.File(out, "r+") as f:
+        f.attrs["dt"] = f.attrs["dt"] * 1.01
+    with pytest.raises(DamagedError, match="root attributes is damaged"):
+        read_record(out)
+
+
+def test_random_byte_flips_never_pass_silently(analyzed, tmp_path):
+    """A corpus of damaged copies (one bit flipped anywhere, a fixed seed):
+    each read gives the intact numbers or a ConfigError, nothing else."""
+    import random
+
+    from derivs.resultsfile import open_results, read_linear, stored_settings
+    from flapcfd.config import ConfigError
+
+    good = load_derivative_set(analyzed)
+    with open_results(analyzed) as f:
+        A = read_linear(f).model.A
+    data = analyzed.read_bytes()
+    rng = random.Random(15)
+    outcome = {"same": 0, "error": 0}
+    for n in range(120):
+        d = bytearray(data)
+        d[rng.randrange(len(d))] ^= 1 << rng.randrange(8)
+        path = tmp_path / "x.h5"
+        path.write_bytes(bytes(d))
+        try:
+            dset = load_derivative_set(path)
+            stored_settings(path)
+            with open_results(path) as f:
+                A2 = read_linear(f).model.A
+        except ConfigError as exc:
+            assert str(path) in str(exc)
+            outcome["error"] += 1
+            continue
+        assert (dset.stability, dset.control, dset.m_plus, dset.Iy_plus, dset.g_plus) == (
+            good.stability, good.control, good.m_plus, good.Iy_plus, good.g_plus)
+        assert np.array_equal(A, A2)
+        outcome["same"] += 1
+    assert outcome["error"] > 20, outcome

@@ -12,6 +12,7 @@ from derivs.resultsfile import load_derivative_set
 from derivs.pipeline import run_pipeline
 from derivs.report import default_report_dir, write_report
 from flapcfd.config import ConfigError
+from flapcfd.io.h5 import ROOT_HASH_ATTR, attrs_hash
 
 
 @pytest.fixture(scope="module")
@@ -65,6 +66,7 @@ def test_explicit_published_set_and_no_published_set(results, repo_root, tmp_pat
     copy.write_bytes(results.out.read_bytes())
     with h5py.File(copy, "a") as f:
         f.attrs["case_source"] = str(tmp_path / "elsewhere.toml")
+        f.attrs[ROOT_HASH_ATTR] = attrs_hash(f)  # as if written so
     text = write_report(copy, tmp_path / "b", figures=False).read_text()
     assert "No published set to compare with." in text and "| ratio |" not in text
 

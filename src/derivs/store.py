@@ -67,7 +67,6 @@ from derivs.resultsfile import (
     open_results,
     read_run,
     read_run_attrs,
-    read_run_index,
     read_runs_header,
     run_keys,
     verify_run,
@@ -260,16 +259,13 @@ class RunStore:
                     f"{self.path}: holds runs of aerodynamic model {old_model!r} made with "
                     f"other settings (differing: {', '.join(diff) or 'model'}); they cannot be "
                     "reused. Choose another --out or remove the file.")
-            try:
-                index = read_run_index(f)
-            except OSError as exc:  # the group's own metadata is unreadable
-                raise DamagedError(self.path, "runs/", f"cannot read it: {exc}") from None
             for key in run_keys(f):
                 try:
                     if not verify_run(f, key):
                         self.unverified += 1
-                    self._records[key] = self._record(key, index[key])
-                except (DamagedError, KeyError, ValueError, TypeError) as exc:
+                    self._records[key] = self._record(key, read_run_attrs(f, key))
+                except (DamagedError, OSError, RuntimeError, KeyError, ValueError, TypeError,
+                        AttributeError) as exc:
                     self.damaged.append(f"{self.path}: stored run runs/{key} is damaged "
                                         f"({exc}); it is not reused but evaluated again")
 

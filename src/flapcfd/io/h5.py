@@ -10,7 +10,9 @@ HDF5 verifies on every read; because attributes (and string datasets) are
 not covered by it, :func:`seal` also records a SHA-256 content hash of a
 whole group -- its datasets, their attributes and its own attributes, in a
 canonical order -- as the group's attribute ``sha256``, and :func:`verify`
-recomputes it.  A mismatch, or a read the filter refuses, is a
+recomputes it.  Every file written by :func:`atomic_h5` also records the
+hash of its root attributes (:data:`ROOT_HASH_ATTR`), which :func:`open_h5`
+checks.  A mismatch, or a read the filter refuses, is a
 :class:`DamagedError` naming the file and the damaged item.
 """
 
@@ -32,13 +34,17 @@ from flapcfd.config import CommandError, ConfigError
 from flapcfd.io.provenance import h5_text
 
 __all__ = ["atomic_h5", "open_h5", "checked", "seal", "verify", "content_hash", "read_data",
-           "DamagedError", "WriteFailed", "check_output", "file_format", "HASH_ATTR"]
+           "DamagedError", "WriteFailed", "check_output", "file_format", "attrs_hash",
+           "HASH_ATTR", "ROOT_HASH_ATTR"]
 
 #: The attribute that holds a group's content hash.
 HASH_ATTR = "sha256"
+#: The root attribute that holds the hash of the root's other attributes
+#: (every file written by :func:`atomic_h5`).
+ROOT_HASH_ATTR = "attrs_sha256"
 #: Bookkeeping attributes of HDF5 dimension scales (object references, which
 #: depend on where HDF5 put things): left out of the hash.
-_SKIP_ATTRS = frozenset({HASH_ATTR, "DIMENSION_LIST", "REFERENCE_LIST", "CLASS", "NAME"})
+_SKIP_ATTRS = frozenset({HASH_ATTR, ROOT_HASH_ATTR, "DIMENSION_LIST", "REFERENCE_LIST", "CLASS", "NAME"})
 #: Pseudo file systems no output may go to.
 _PSEUDO = (Path("/proc"), Path("/sys"), Path("/dev"))
 
@@ -86,8 +92,8 @@ def _canon(v: Any) -> bytes:
     return b"p:" + repr(v).encode()
 
 
-def _walk(obj: h5py.Group | h5py.Dataset, h: Any) -> None:
-    for k in sorted(obj.attrs):
+def _walk(obj: h5py.Group | h5py.Dataset, h: Any, attrs_only: bool = False) -> None:
+    for k in sorted(obj.attrs, key=str):
         if k in _SKIP_ATTRS:
             continue
         try:
@@ -96,15 +102,20 @@ def _walk(obj: h5py.Group | h5py.Dataset, h: Any) -> None:
             raise DamagedError(obj.file.filename, f"{obj.name} attribute {k}",
                                f"cannot read it: {exc}") from None
         h.update(b"A" + k.encode() + b"=" + _canon(v) + b";")
+    if attrs_only:
+        return
     if isinstance(obj, h5py.Dataset):
         h.update(b"D" + _canon(read_data(obj)) + b";")
         return
-    for k in sorted(obj):
+    for k in sorted(obj, key=str):
         try:
             item = obj[k]
         except (OSError, KeyError) as exc:
             raise DamagedError(obj.file.filename, f"{obj.name}/{k}",
                                f"cannot open it: {exc}") from None
+        if not isinstance(item, (h5py.Group, h5py.Dataset)):
+            raise DamagedError(obj.file.filename, f"{obj.name}/{k}",
+                               f"it is a {type(item).__name__}, not a group or dataset")
         h.update(b"N" + k.encode() + (b"/" if isinstance(item, h5py.Group) else b"") + b"{")
         _walk(item, h)
         h.update(b"}")
@@ -115,7 +126,21 @@ def content_hash(obj: h5py.Group | h5py.Dataset) -> str:
     :data:`HASH_ATTR` and dimension-scale bookkeeping) and data, members in
     name order, recursively."""
     h = hashlib.sha256()
-    _walk(obj, h)
+    try:
+        _walk(obj, h)
+    except (ConfigError, CommandError):
+        raise
+    except _STRUCTURE_ERRORS as exc:
+        raise DamagedError(obj.file.filename, obj.name,
+                           f"cannot read it: {type(exc).__name__}: {exc}") from None
+    return h.hexdigest()
+
+
+def attrs_hash(obj: h5py.Group) -> str:
+    """SHA-256 (hex) of the attributes of ``obj`` alone (the root's, in
+    :data:`ROOT_HASH_ATTR`)."""
+    h = hashlib.sha256()
+    _walk(obj, h, attrs_only=True)
     return h.hexdigest()
 
 
@@ -292,6 +317,39 @@ def _why(exc: OSError) -> str:
     return "an I/O error"
 
 
+#: What h5py raises on a file whose HDF5 structure is damaged.
+_STRUCTURE_ERRORS = (OSError, RuntimeError, ValueError, KeyError, TypeError,
+                     AttributeError)
+
+
+def _from_h5py(exc: BaseException) -> bool:
+    """Whether ``exc`` is one of :data:`_STRUCTURE_ERRORS` raised inside h5py
+    (not by the project's own code in the ``with`` block)."""
+    if not isinstance(exc, _STRUCTURE_ERRORS) or isinstance(exc, (ConfigError, CommandError)):
+        return False
+    tb = exc.__traceback__
+    if tb is None:
+        return False
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    return "h5py" in tb.tb_frame.f_code.co_filename
+
+
+class _File(h5py.File):
+    """An h5py file whose ``with`` block turns an error of h5py reading a
+    damaged structure (a flipped byte in a B-tree, a heap, a header) into a
+    :class:`DamagedError` naming the file, instead of a traceback."""
+
+    def __exit__(self, kind: Any, value: Any, tb: Any) -> None:
+        try:
+            super().__exit__(kind, value, tb)
+        except _STRUCTURE_ERRORS:
+            pass  # closing a damaged file
+        if value is not None and _from_h5py(value):
+            raise DamagedError(getattr(self, "_path", "<file>"), "its HDF5 structure",
+                               f"cannot read it: {type(value).__name__}: {value}") from value
+
+
 def open_h5(path: str | Path, format: str | None, mode: str = "r", *,
             what: str | None = None) -> h5py.File:
     """Open an HDF5 file of one format (its root attribute ``format``).
@@ -314,14 +372,33 @@ def open_h5(path: str | Path, format: str | None, mode: str = "r", *,
     if mode in ("r", "r+") and not exists:
         raise ConfigError(f"{path}: {what} not found")
     try:
-        f = h5py.File(path, mode)
+        f = _File(path, mode)
     except OSError as exc:
         raise ConfigError(f"{path}: not a readable HDF5 file ({exc})") from None
+    except (RuntimeError, ValueError) as exc:
+        raise DamagedError(path, "its HDF5 structure", f"cannot open it: {exc}") from None
+    f._path = str(path)  # type: ignore[attr-defined]
     if format is not None and exists and mode != "w":
-        kind = h5_text(f.attrs.get("format", ""))
+        try:
+            kind = h5_text(f.attrs.get("format", ""))
+        except _STRUCTURE_ERRORS as exc:
+            f.close()
+            raise DamagedError(path, "its root attributes", f"cannot read them: {exc}") from None
         if kind != format:
             f.close()
             raise ConfigError(f"{path}: not a {what} (format = {kind!r})")
+    if exists and mode != "w":
+        try:
+            if (ROOT_HASH_ATTR in f.attrs
+                    and h5_text(f.attrs[ROOT_HASH_ATTR]) != attrs_hash(f)):
+                raise DamagedError(path, "the root attributes", "they do not match the "
+                                   "SHA-256 checksum recorded when the file was written")
+        except (ConfigError, CommandError):
+            f.close()
+            raise
+        except _STRUCTURE_ERRORS as exc:
+            f.close()
+            raise DamagedError(path, "the root attributes", f"cannot read them: {exc}") from None
     return f
 
 
@@ -343,15 +420,28 @@ def atomic_h5(path: str | Path, update: bool = False) -> Iterator[h5py.File]:
     """
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
+    existing = update and path.exists()
     try:
-        if update and path.exists():
-            f = h5py.File(path, "r+", driver="core", backing_store=False)
+        if existing:
+            try:
+                f = h5py.File(path, "r+", driver="core", backing_store=False)
+            except (OSError, RuntimeError, ValueError) as exc:
+                raise DamagedError(path, "its HDF5 structure", f"cannot open it: {exc}") from None
         else:
             f = h5py.File(tmp, "w", driver="core", backing_store=False)
-        with f:
-            yield f
-            f.flush()
-            image = f.id.get_file_image()
+        try:
+            with f:
+                yield f
+                f.attrs[ROOT_HASH_ATTR] = attrs_hash(f)
+                f.flush()
+                image = f.id.get_file_image()
+        except _STRUCTURE_ERRORS as exc:
+            # the body works on an in-memory copy: an error of h5py there is a
+            # damaged structure of the file it started from
+            if not (existing and _from_h5py(exc)):
+                raise
+            raise DamagedError(path, "its HDF5 structure",
+                               f"cannot update it: {type(exc).__name__}: {exc}") from exc
         with open(tmp, "wb") as fh:
             fh.write(image)
             fh.flush()
