@@ -149,3 +149,12 @@ def test_a_pipeline_failing_before_its_first_result_removes_its_file(hoverfly_ca
     assert not out.exists() and not (tmp_path / "r.h5.lock").exists()
     # the corrected command is not blocked
     assert derivs_main(["run", str(case_file), "--aero", "analytic", "--out", str(out)]) == 0
+
+
+def test_flapcfd_grid_refuses_before_building(case_file, tmp_path, capsys):
+    notes = tmp_path / "notes.txt"
+    notes.write_text("x\n")
+    assert flapcfd_main(["grid", str(case_file), "--out", str(notes)]) == 2
+    assert "not an HDF5 file" in _error(capsys) and notes.read_text() == "x\n"
+    assert flapcfd_main(["grid", str(case_file), "--level", "nosuch"]) == 2
+    assert "unknown grid level 'nosuch'" in _error(capsys)
