@@ -157,3 +157,18 @@ def test_kill_during_a_write_loses_nothing_finished(tmp_path, model, repo_root):
     with h5py.File(path, "r") as f:
         assert list(f["runs"]) == [p0.key()]
 
+
+
+def test_readers_are_not_locked_out_during_a_transaction(tmp_path, model):
+    """A transaction works on a copy: another process can read the results
+    file meanwhile (``derivs report`` on a running pipeline)."""
+    p = model.equilibrium.perturbed("u", 0.05)
+    with _open(tmp_path / "r.h5") as store:
+        store.save(p, model.evaluate(p), 1.0)
+        with store.transaction():
+            proc = subprocess.run(
+                [sys.executable, "-c", "import h5py, sys; f = h5py.File(sys.argv[1], 'r'); "
+                 "print(len(f['runs']))", str(tmp_path / "r.h5")],
+                capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "1"

@@ -22,6 +22,7 @@ import contextlib
 import errno
 import hashlib
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -411,8 +412,9 @@ def atomic_h5(path: str | Path, update: bool = False) -> Iterator[h5py.File]:
     written to disk by plain file I/O only once the body has finished, so a
     write that fails (a full disk, a file-size limit) fails outside HDF5
     and leaves no half-flushed HDF5 objects behind.  With ``update`` the
-    file starts as a copy of an existing ``path``, so the body adds to the
-    file's content.  If the body raises (a crash, an interrupt), nothing is
+    file starts as a copy of an existing ``path`` (copied to ``<path>.tmp``
+    first and read from there, so ``path`` is never locked against
+    readers), so the body adds to the file's content.  If the body raises (a crash, an interrupt), nothing is
     written and an existing ``path`` is left exactly as it was.
 
     A failure to write (an ``OSError``) is a :class:`WriteFailed` naming the
@@ -423,8 +425,11 @@ def atomic_h5(path: str | Path, update: bool = False) -> Iterator[h5py.File]:
     existing = update and path.exists()
     try:
         if existing:
+            # a plain copy to work from: HDF5 locks the file it opens, and
+            # readers of ``path`` must not be locked out meanwhile
+            shutil.copyfile(path, tmp)
             try:
-                f = h5py.File(path, "r+", driver="core", backing_store=False)
+                f = h5py.File(tmp, "r+", driver="core", backing_store=False)
             except (OSError, RuntimeError, ValueError) as exc:
                 raise DamagedError(path, "its HDF5 structure", f"cannot open it: {exc}") from None
         else:
