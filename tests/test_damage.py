@@ -223,3 +223,23 @@ def test_random_byte_flips_never_pass_silently(analyzed, tmp_path):
         assert np.array_equal(A, A2)
         outcome["same"] += 1
     assert outcome["error"] > 20, outcome
+
+
+def test_resume_rebuilds_a_file_with_a_damaged_outcome_group(pipeline_file, hoverfly_case,
+                                                             tmp_path):
+    """A damaged group the pipeline computes (series/ here) is left out and
+    computed again; the file is rewritten from its intact parts, never
+    edited in place."""
+    import shutil
+
+    path = tmp_path / "r.h5"
+    shutil.copyfile(pipeline_file[0], path)
+    flip(path, "series/u/X")
+    lines: list[str] = []
+    dcase = derivs_case(hoverfly_case)
+    res = run_pipeline(dcase, AnalyticAero(dcase.case), path, log=lines.append)
+    assert any("series/ is damaged" in s and "computed again" in s for s in lines)
+    assert res.n_evaluated == 0
+    assert res.derivatives.stability == pipeline_file[1].derivatives.stability
+    with h5py.File(path, "r") as f:
+        assert verify(f["series"]) is True

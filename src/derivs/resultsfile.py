@@ -85,6 +85,9 @@ __all__ = [
     "read_run_attrs",
     "read_run_index",
     "verify_run",
+    "verify_group",
+    "copy_intact",
+    "OUTCOME_GROUPS",
     "run_keys",
     "StoredEquilibrium",
     "write_equilibrium",
@@ -299,6 +302,37 @@ def verify_run(f: h5py.File, key: str) -> bool:
     recorded); a :class:`~flapcfd.io.h5.DamagedError` naming the run when
     it does not match or cannot be read."""
     return verify(f["runs"][key])
+
+
+#: The groups the pipeline computes from the stored runs (a damaged one is
+#: dropped on a resume and computed again).
+OUTCOME_GROUPS = _OUTCOME
+
+
+def verify_group(f: h5py.File, name: str) -> bool:
+    """:func:`flapcfd.io.h5.verify` of the group ``name`` (one of
+    :data:`GROUPS` or ``input``)."""
+    return verify(f[name])
+
+
+def copy_intact(old: h5py.File, new: h5py.File, runs: set[str], drop: Iterable[str]) -> None:
+    """Copy a results file into an empty, writable one, keeping only the
+    stored runs named in ``runs`` and leaving out the groups in ``drop``
+    (damaged ones): the root attributes, ``input/``, ``runs/`` with its
+    attributes, and every other group as it is."""
+    new.attrs.update({k: v for k, v in old.attrs.items()})
+    drop = set(drop)
+    for name in old:
+        if name in drop:
+            continue
+        if name != "runs":
+            old.copy(old[name], new, name=name)
+            continue
+        g = new.create_group("runs")
+        g.attrs.update({k: v for k, v in old["runs"].attrs.items()})
+        for key in old["runs"]:
+            if key in runs:
+                old.copy(old["runs"][key], g, name=key)
 
 
 def read_run(f: h5py.File, key: str) -> RunResult:

@@ -68,7 +68,10 @@ from derivs.resultsfile import (
     read_run,
     read_run_attrs,
     read_runs_header,
+    OUTCOME_GROUPS,
+    copy_intact,
     run_keys,
+    verify_group,
     verify_run,
     write_run,
     write_runs_header,
@@ -234,8 +237,14 @@ class RunStore:
             self.model_name = model_name
             self._settings_json = json.dumps(settings, sort_keys=True)
             self._records: dict[str, StoredRun] = {}
+            self._dropped: list[str] = []  # damaged groups besides runs/
             if self.path.exists():
                 self._load_index(settings)
+            if self.damaged:
+                # never delete inside a damaged file: write a new one from
+                # what is intact
+                with open_results(self.path) as old, atomic_h5(self.path) as new:
+                    copy_intact(old, new, set(self._records), self._dropped)
             with self.transaction() as f:
                 write_runs_header(f, inputs, model_name, description, self._settings_json)
         except BaseException:
@@ -268,6 +277,15 @@ class RunStore:
                         AttributeError) as exc:
                     self.damaged.append(f"{self.path}: stored run runs/{key} is damaged "
                                         f"({exc}); it is not reused but evaluated again")
+            for name in OUTCOME_GROUPS:
+                try:
+                    if name in f:
+                        verify_group(f, name)
+                except (DamagedError, OSError, RuntimeError, KeyError, ValueError, TypeError,
+                        AttributeError) as exc:
+                    self._dropped.append(name)
+                    self.damaged.append(f"{self.path}: {name}/ is damaged ({exc}); it is "
+                                        "left out and computed again")
 
     def _record(self, key: str, a: Mapping[str, Any]) -> StoredRun:
         ckpt = a.get("checkpoint")
