@@ -186,7 +186,7 @@ def test_changed_root_attributes_of_a_run_file(case_file, tmp_path, monkeypatch)
                          "--quiet"]) == 0
     with h5py.File(out, "r+") as f:
         f.attrs["dt"] = f.attrs["dt"] * 1.01
-    with pytest.raises(DamagedError, match="root attributes is damaged"):
+    with pytest.raises(DamagedError, match="the attribute set of / is damaged"):
         read_record(out)
 
 

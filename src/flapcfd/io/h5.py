@@ -45,7 +45,8 @@ HASH_ATTR = "sha256"
 ROOT_HASH_ATTR = "attrs_sha256"
 #: Bookkeeping attributes of HDF5 dimension scales (object references, which
 #: depend on where HDF5 put things): left out of the hash.
-_SKIP_ATTRS = frozenset({HASH_ATTR, ROOT_HASH_ATTR, "DIMENSION_LIST", "REFERENCE_LIST", "CLASS", "NAME"})
+_SKIP_ATTRS = frozenset({HASH_ATTR, ROOT_HASH_ATTR, "DIMENSION_LIST", "REFERENCE_LIST", "CLASS",
+                         "NAME"})
 #: Pseudo file systems no output may go to.
 _PSEUDO = (Path("/proc"), Path("/sys"), Path("/dev"))
 
@@ -384,7 +385,8 @@ def open_h5(path: str | Path, format: str | None, mode: str = "r", *,
             kind = h5_text(f.attrs.get("format", ""))
         except _STRUCTURE_ERRORS as exc:
             f.close()
-            raise DamagedError(path, "its root attributes", f"cannot read them: {exc}") from None
+            raise DamagedError(path, "the attribute set of /",
+                               f"cannot read it: {exc}") from None
         if kind != format:
             f.close()
             raise ConfigError(f"{path}: not a {what} (format = {kind!r})")
@@ -392,14 +394,15 @@ def open_h5(path: str | Path, format: str | None, mode: str = "r", *,
         try:
             if (ROOT_HASH_ATTR in f.attrs
                     and h5_text(f.attrs[ROOT_HASH_ATTR]) != attrs_hash(f)):
-                raise DamagedError(path, "the root attributes", "they do not match the "
+                raise DamagedError(path, "the attribute set of /", "it does not match the "
                                    "SHA-256 checksum recorded when the file was written")
         except (ConfigError, CommandError):
             f.close()
             raise
         except _STRUCTURE_ERRORS as exc:
             f.close()
-            raise DamagedError(path, "the root attributes", f"cannot read them: {exc}") from None
+            raise DamagedError(path, "the attribute set of /",
+                               f"cannot read it: {exc}") from None
     return f
 
 
@@ -414,8 +417,9 @@ def atomic_h5(path: str | Path, update: bool = False) -> Iterator[h5py.File]:
     and leaves no half-flushed HDF5 objects behind.  With ``update`` the
     file starts as a copy of an existing ``path`` (copied to ``<path>.tmp``
     first and read from there, so ``path`` is never locked against
-    readers), so the body adds to the file's content.  If the body raises (a crash, an interrupt), nothing is
-    written and an existing ``path`` is left exactly as it was.
+    readers), so the body adds to the file's content.  If the body raises
+    (a crash, an interrupt), nothing is written and an existing ``path`` is
+    left exactly as it was.
 
     A failure to write (an ``OSError``) is a :class:`WriteFailed` naming the
     file and saying that it was left as it was.
