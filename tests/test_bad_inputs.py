@@ -14,12 +14,12 @@ import sys
 
 import h5py
 import pytest
+from fakes import fake_factory
 
 import flapcfd.solver.run
 from derivs.cli import main as derivs_main
 from derivs.derivset import derivative_set_from_text
 from derivs.resultsfile import load_derivative_set, open_results, read_linear, run_keys
-from fakes import fake_factory
 from flapcfd.case import case_from_text, load_case
 from flapcfd.config import ConfigError
 
@@ -94,7 +94,7 @@ def test_a_degenerate_set_is_analysed_as_far_as_it_goes(set_text, tmp_path, caps
     import re
 
     zero = re.sub(r"^(\w+) = -?[0-9.]+$", r"\1 = 0.0", set_text.split("[stability]")[1],
-                  flags=re.M)
+                  flags=re.MULTILINE)
     path = tmp_path / "zero.toml"
     path.write_text(set_text.split("[stability]")[0] + "[stability]" + zero)
     out = tmp_path / "zero.h5"
@@ -127,7 +127,8 @@ def test_a_full_disk_says_so_and_keeps_the_runs(case_file, tmp_path, repo_root):
                                                        os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.run([sys.executable, "-m", "derivs.cli", "run", str(case_file),
                            "--aero", "analytic", "--out", str(out)], capture_output=True,
-                          text=True, preexec_fn=limit, env=env, cwd=tmp_path, timeout=120)
+                          text=True, preexec_fn=limit, env=env, cwd=tmp_path, timeout=120,
+                          check=False)
     err = proc.stderr
     assert proc.returncode == 1, err
     assert "Traceback" not in err

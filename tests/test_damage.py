@@ -11,6 +11,7 @@ were recorded are read unverified.
 import h5py
 import numpy as np
 import pytest
+from fakes import fake_factory
 
 import flapcfd.solver.run
 from derivs.aero import AnalyticAero
@@ -18,7 +19,6 @@ from derivs.case import derivs_case
 from derivs.cli import main as derivs_main
 from derivs.pipeline import run_pipeline
 from derivs.resultsfile import load_derivative_set
-from fakes import fake_factory
 from flapcfd.cli import main as flapcfd_main
 from flapcfd.io.h5 import HASH_ATTR, DamagedError, verify
 from flapcfd.io.runfile import read_record

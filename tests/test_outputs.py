@@ -5,13 +5,13 @@ result is removed, so the corrected command is not blocked by it."""
 
 import h5py
 import pytest
+from fakes import fake_factory
 
 import flapcfd.solver.run
 from derivs.aero import AnalyticAero
 from derivs.case import derivs_case
 from derivs.cli import main as derivs_main
 from derivs.pipeline import run_pipeline
-from fakes import fake_factory
 from flapcfd.cli import main as flapcfd_main
 from flapcfd.config import ConfigError
 from flapcfd.io.h5 import check_output

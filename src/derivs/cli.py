@@ -20,22 +20,24 @@ import argparse
 import sys
 from pathlib import Path
 
+from derivs.aero import AERO_MODELS
 from flapcfd.cli import dispatch
 from flapcfd.config import ConfigError
-
-from derivs.aero import AERO_MODELS
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
     import json
 
     from derivs.linear import analyze
-    from derivs.resultsfile import load_derivative_set, stored_settings, write_results
     from derivs.linear_report import format_report, write_figures
-
+    from derivs.resultsfile import (
+        FORMAT,
+        load_derivative_set,
+        open_results,
+        stored_settings,
+        write_results,
+    )
     from flapcfd.io.h5 import check_output
-
-    from derivs.resultsfile import FORMAT, open_results
 
     src = Path(args.file)
     if args.out and src.is_file() and Path(args.out).resolve() == src.resolve():
@@ -100,9 +102,6 @@ def _resume_command(args: argparse.Namespace, out: Path) -> str:
 
 def _cmd_run(args: argparse.Namespace) -> int:
 
-    from flapcfd.io.h5 import WriteFailed, check_output, file_format
-    from flapcfd.mesh.grid import get_level
-
     from derivs.aero import EvaluationFailed, make_model
     from derivs.case import load_derivs_case
     from derivs.parallel import PipelineError, mpi_world
@@ -110,6 +109,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from derivs.resultsfile import FORMAT
     from derivs.store import StoreLockedError, StoreMismatchError
     from derivs.trim import TrimError
+    from flapcfd.io.h5 import WriteFailed, check_output, file_format
+    from flapcfd.mesh.grid import get_level
 
     comm = mpi_world()
     rank = 0 if comm is None else comm.Get_rank()
@@ -159,9 +160,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_report(args: argparse.Namespace) -> int:
 
-    from flapcfd.io.h5 import check_output
-
     from derivs.report import default_report_dir, write_report
+    from flapcfd.io.h5 import check_output
 
     folder = Path(args.out) if args.out else default_report_dir(Path(args.results))
     check_output(folder, None, folder=True)

@@ -21,16 +21,13 @@ from flapcfd.config import CommandError, ConfigError
 
 def _cmd_grid(args: argparse.Namespace) -> int:
     from flapcfd.case import load_case
-    from flapcfd.wing.geometry import Wing
-    from flapcfd.io.gridfile import write_grid, write_plot3d
-    from flapcfd.mesh.grid import build_grid
+    from flapcfd.io.gridfile import GRID_FORMAT, write_grid, write_plot3d
+    from flapcfd.io.h5 import check_output
+    from flapcfd.mesh.grid import build_grid, get_level
+    from flapcfd.mesh.metrics import compute_metrics
     from flapcfd.mesh.plots import plot_grid
     from flapcfd.mesh.quality import format_quality, quality
-    from flapcfd.mesh.metrics import compute_metrics
-
-    from flapcfd.io.gridfile import GRID_FORMAT
-    from flapcfd.io.h5 import check_output
-    from flapcfd.mesh.grid import get_level
+    from flapcfd.wing.geometry import Wing
 
     case = load_case(args.case)
     level = get_level(args.level or case["cfd"]["level"])
@@ -89,11 +86,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from flapcfd.case import load_case
-    from flapcfd.solver.run import RunDiverged, RunInterrupted, run_case
-
     from flapcfd.io.h5 import check_output
     from flapcfd.io.runfile import RUN_FORMAT
     from flapcfd.mesh.grid import get_level
+    from flapcfd.solver.run import RunDiverged, RunInterrupted, run_case
 
     if args.fields_at and not (args.fields_out or args.out or args.restart):
         raise ConfigError("--fields-at needs --fields-out or --out")

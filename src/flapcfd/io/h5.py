@@ -34,9 +34,22 @@ import numpy as np
 from flapcfd.config import CommandError, ConfigError
 from flapcfd.io.provenance import h5_text
 
-__all__ = ["atomic_h5", "open_h5", "checked", "seal", "verify", "content_hash", "read_data",
-           "DamagedError", "WriteFailed", "check_output", "file_format", "attrs_hash",
-           "HASH_ATTR", "ROOT_HASH_ATTR"]
+__all__ = [
+    "HASH_ATTR",
+    "ROOT_HASH_ATTR",
+    "DamagedError",
+    "WriteFailed",
+    "atomic_h5",
+    "attrs_hash",
+    "check_output",
+    "checked",
+    "content_hash",
+    "file_format",
+    "open_h5",
+    "read_data",
+    "seal",
+    "verify",
+]
 
 #: The attribute that holds a group's content hash.
 HASH_ATTR = "sha256"
@@ -196,10 +209,10 @@ class _Checked:
                 kw.setdefault("chunks", True)
         return self._g.create_dataset(name, shape=shape, dtype=dtype, data=data, **kw)
 
-    def create_group(self, name: str, **kw: Any) -> "_Checked":
+    def create_group(self, name: str, **kw: Any) -> _Checked:
         return _Checked(self._g.create_group(name, **kw))
 
-    def require_group(self, name: str) -> "_Checked":
+    def require_group(self, name: str) -> _Checked:
         return _Checked(self._g.require_group(name))
 
     def __getitem__(self, name: str) -> Any:
@@ -342,7 +355,7 @@ class _File(h5py.File):
     damaged structure (a flipped byte in a B-tree, a heap, a header) into a
     :class:`DamagedError` naming the file, instead of a traceback."""
 
-    def __exit__(self, kind: Any, value: Any, tb: Any) -> None:
+    def __exit__(self, kind: object, value: BaseException | None, tb: object) -> None:
         try:
             super().__exit__(kind, value, tb)
         except _STRUCTURE_ERRORS:
