@@ -20,6 +20,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from flapcfd.io.h5 import checked
 from flapcfd.io.provenance import stamp
 from flapcfd.io.vtk import write_pvd, write_vtu
 
@@ -77,7 +78,7 @@ class FieldWriter:
             old.unlink(missing_ok=True)  # another grid's snapshots
         with h5py.File(self.h5, "w") as f:
             stamp(f, "flapcfd-fields", {"case": case_text} if case_text else None)
-            f.create_dataset("grid/xyz", data=self.nodes)
+            checked(f).create_dataset("grid/xyz", data=self.nodes)
             f["grid/xyz"].attrs["doc"] = "node coordinates, wing frame, units of c"
             f["grid/xyz"].attrs["unit"] = "mean chord c"
 
@@ -133,7 +134,7 @@ class FieldWriter:
                 data["xyz_body"] = self.nodes @ R_bw.T + origin_b
                 data["u_body"] = u @ R_bw.T
             for name, a in data.items():
-                ds = g.create_dataset(name, data=a)
+                ds = checked(g).create_dataset(name, data=a)
                 ds.attrs["doc"], ds.attrs["unit"] = FIELD_DOCS[name]
             index = sorted(((float(s.attrs["t"]), name) for name, s in snaps.items()))
         self._write_xdmf(self.xmf, index, "grid/xyz", "{}/u")
