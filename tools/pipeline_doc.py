@@ -430,35 +430,8 @@ def pipeline_section(results: str | Path, *, title: str, command: str,
                      note: str = "", compare: tuple[tuple[str | Path, str], ...] = (),
                      figures: tuple[str, ...] = (), pipeline_s: float | None = None) -> str:
     """The Markdown section (without its markers) for a finished results file:
-    :func:`pipeline_markdown` of :func:`pipeline_data`.
-
-    Parameters
-    ----------
-    results
-        A results file written to the end by ``derivs run``.
-    title
-        The section heading.
-    command
-        The command that produced the file, as run.
-    wall_s
-        Measured wall time of the whole job, seconds.
-    load
-        The machine's load during the job, as text (:func:`load_summary`).
-    commit
-        The commit the job ran at.
-    published
-        Published derivative set; default the case's by
-        :func:`derivs.report.published_set_for`.
-    note
-        A paragraph placed under the heading.
-    compare
-        Other results files, each with a column heading: their equilibrium,
-        derivatives and eigenvalues are added to the tables (with one, also
-        the difference of the derivatives, this run minus it).
-    figures
-        Image links (relative to the document) shown after the derivatives.
-    pipeline_s
-        The pipeline's own part of ``wall_s`` (:func:`pipeline_elapsed`).
+    :func:`pipeline_markdown` of :func:`pipeline_data`, whose parameters
+    these are.
     """
     return pipeline_markdown(pipeline_data(
         results, title=title, command=command, wall_s=wall_s, load=load, commit=commit,

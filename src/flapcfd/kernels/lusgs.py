@@ -285,47 +285,9 @@ def wall_block_diagonal(q, diag, lam_i, lam_j, lam_k, Si, Sj, Sk, Wi, Wj, Wk, sl
     dblk : (ns, 4, 4) out — the inverted blocks.
     work : (4, 8) work array.
     """
-    ns = slot_cell.shape[0]
-    for s in range(ns):
-        i, j, k = slot_cell[s, 0], slot_cell[s, 1], slot_cell[s, 2]
-        for r in range(4):
-            for c in range(4):
-                dblk[s, r, c] = 0.0
-        dblk[s, 0, 0] = diag[i, j, k, 0]
-        for r in range(1, 4):
-            dblk[s, r, r] = diag[i, j, k, 1]
-    for f in range(wf_slot.shape[0]):
-        s = wf_slot[f]
-        i, j, k = slot_cell[s, 0], slot_cell[s, 1], slot_cell[s, 2]
-        ax, a, b, c, sg = wf_face[f, 0], wf_face[f, 1], wf_face[f, 2], wf_face[f, 3], wf_face[f, 4]
-        if ax == 0:
-            sx, sy, sz, w, lam = Si[a, b, c, 0], Si[a, b, c, 1], Si[a, b, c, 2], Wi[a, b, c], \
-                lam_i[a, b, c]
-        elif ax == 1:
-            sx, sy, sz, w, lam = Sj[a, b, c, 0], Sj[a, b, c, 1], Sj[a, b, c, 2], Wj[a, b, c], \
-                lam_j[a, b, c]
-        else:
-            sx, sy, sz, w, lam = Sk[a, b, c, 0], Sk[a, b, c, 1], Sk[a, b, c, 2], Wk[a, b, c], \
-                lam_k[a, b, c]
-        sx *= sg
-        sy *= sg
-        sz *= sg
-        w *= sg
-        I, J, K = i + PAD, j + PAD, k + PAD
-        ux, uy, uz = q[I, J, K, 1], q[I, J, K, 2], q[I, J, K, 3]
-        ur = ux * sx + uy * sy + uz * sz - w
-        S = (sx, sy, sz)
-        u = (ux, uy, uz)
-        for r in range(4):
-            dblk[s, r, r] -= lam
-        for r in range(3):
-            dblk[s, 0, 1 + r] -= 0.5 * beta * S[r]
-            # −½ S (from −½A) + S (the wall pressure of J_w)
-            dblk[s, 1 + r, 0] += 0.5 * S[r]
-            dblk[s, 1 + r, 1 + r] += nu * wf_ds[f] - 0.5 * ur
-            for cc in range(3):
-                dblk[s, 1 + r, 1 + cc] -= 0.5 * u[r] * S[cc]
-    for s in range(ns):
+    wall_block_matrix(q, diag, lam_i, lam_j, lam_k, Si, Sj, Sk, Wi, Wj, Wk, slot_cell, wf_slot,
+                      wf_face, wf_ds, beta, nu, dblk)
+    for s in range(slot_cell.shape[0]):
         _invert4(dblk[s], work)
 
 
@@ -333,10 +295,8 @@ def wall_block_diagonal(q, diag, lam_i, lam_j, lam_k, Si, Sj, Sk, Wi, Wj, Wk, sl
 def wall_block_matrix(q, diag, lam_i, lam_j, lam_k, Si, Sj, Sk, Wi, Wj, Wk, slot_cell,
                       wf_slot, wf_face, wf_ds, beta, nu, dblk):
     """The wall cells' 4×4 blocks of :func:`wall_block_diagonal`, not
-    inverted (for the line solver of :mod:`flapcfd.kernels.lines` and the
-    coarse operator); a copy of that kernel's assembly, which stays as it
-    was (the default LU-SGS is bit for bit the same as before this
-    kernel: checked on 3 smoke steps from a restart, fresh numba caches)."""
+    inverted (the line solver of :mod:`flapcfd.kernels.lines` takes them
+    as they are; :func:`wall_block_diagonal` inverts them)."""
     ns = slot_cell.shape[0]
     for s in range(ns):
         i, j, k = slot_cell[s, 0], slot_cell[s, 1], slot_cell[s, 2]
