@@ -96,3 +96,55 @@ def test_interrupt_exit_status_and_message(case_file, tmp_path, fake, capsys):
     assert rc == 130
     assert f"last checkpoint (step 9) is kept in {out}" in err
     assert f"resume with: flapcfd run {case_file} --level smoke --restart {out}" in err
+
+
+def test_version_and_help_are_for_users(capsys):
+    from derivs.cli import main as derivs_main
+
+    for m, name in ((main, "flapcfd"), (derivs_main, "derivs")):
+        with pytest.raises(SystemExit) as e:
+            m(["--version"])
+        assert e.value.code == 0 and capsys.readouterr().out.startswith(f"{name} 0.")
+        with pytest.raises(SystemExit):
+            m(["--help"])
+        text = capsys.readouterr().out
+        assert "examples:" in text and "verb subcommands" not in text
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    assert "smoke, coarse, medium, fine, paper" in capsys.readouterr().out
+
+
+def test_run_json_summary_and_cycle_one_wording(case_file, tmp_path, fake, capsys):
+    import json
+
+    assert main(["run", str(case_file), "--cycles", "1", "--out", str(tmp_path / "r.h5")]) == 0
+    out = capsys.readouterr().out
+    assert "periodicity is judged from cycle 2 on" in out
+    assert "periodicity not judged (it needs 2 cycles)" in out and "change inf" not in out
+    assert main(["run", str(case_file), "--cycles", "3", "--out", str(tmp_path / "s.h5"),
+                 "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["format"] == "flapcfd-run-summary" and s["cycles"] == 3
+    assert len(s["cycle_means"]["CV"]) == 3 and s["steps_per_cycle"] == 8
+
+
+def test_first_run_says_the_kernels_are_prepared(case_file, monkeypatch):
+    """A solver with numba kernels gets a notice before its first step in a
+    process (compiling takes minutes on a fresh machine)."""
+    from flapcfd.case import load_case
+    from flapcfd.solver.run import run_case
+
+    factory = fake_factory()
+
+    def jit_factory(*a):
+        setup = factory(*a)
+        setup.solver.jit = True
+        return setup
+
+    monkeypatch.setattr(flapcfd.solver.run, "_KERNELS_READY", False)
+    lines = []
+    run_case(load_case(case_file), cycles=1, progress=lines.append, setup_factory=jit_factory)
+    assert any("preparing the solver kernels" in x and "flapcfd compile" in x for x in lines)
+    lines.clear()
+    run_case(load_case(case_file), cycles=1, progress=lines.append, setup_factory=jit_factory)
+    assert not any("preparing the solver kernels" in x for x in lines)  # once per process

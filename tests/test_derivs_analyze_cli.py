@@ -145,3 +145,30 @@ def test_console_script(published):
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
     assert doc["designs"]["Phi+phi_bar"]["gains"]["k4"] == pytest.approx(0.228, abs=5e-4)
+
+
+def test_figures_flag_without_a_folder_and_the_mat_file(published, tmp_path, monkeypatch,
+                                                        capsys):
+    import scipy.io
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["analyze", str(published), "--figures", "--mat", "m.mat"]) == 0
+    out = capsys.readouterr().out
+    folders = [p for p in tmp_path.iterdir() if p.is_dir() and p.name.endswith("_figures")]
+    assert len(folders) == 1 and list(folders[0].glob("*.png"))
+    assert "wrote m.mat" in out
+    back = scipy.io.loadmat(tmp_path / "m.mat")
+    assert back["A"].shape == (4, 4) and back["B"].shape == (4, 4)
+    assert any(k.startswith("K_") for k in back)
+
+
+def test_run_quiet_and_the_cfd_plan(hoverfly_case, tmp_path, capsys):
+    from derivs.case import load_derivs_case
+    from derivs.cli import _cfd_plan
+
+    assert main(["run", hoverfly_case.source, "--aero", "analytic", "--quiet",
+                 "--out", str(tmp_path / "q.h5")]) == 0
+    assert capsys.readouterr().err == ""  # no progress lines
+    plan = _cfd_plan(load_derivs_case(hoverfly_case.source), None)
+    assert "about 32 CFD evaluations" in plan and "--aero quasi-steady" in plan
+    assert "expect roughly" in plan and "resume" in plan

@@ -68,7 +68,8 @@ def test_explicit_published_set_and_no_published_set(results, repo_root, tmp_pat
         f.attrs["case_source"] = str(tmp_path / "elsewhere.toml")
         f.attrs[ROOT_HASH_ATTR] = attrs_hash(f)  # as if written so
     text = write_report(copy, tmp_path / "b", figures=False).read_text()
-    assert "No published set to compare with." in text and "| ratio |" not in text
+    assert "No published set to compare with (give one with" in text and "| ratio |" not in text
+    assert "--published FILE" in text
 
 
 def test_unfinished_file_is_refused(tmp_path):

@@ -1,9 +1,10 @@
-"""The ``derivs`` command: verb subcommands that parse arguments and call
-the library API, nothing more.
+"""The ``derivs`` command: stability and control derivatives of a hovering
+insect and their linear flight-dynamics analysis.
 
-    derivs analyze FILE [--out results.h5] [--figures DIR] [--json] [--force]
+    derivs analyze FILE [--out results.h5] [--figures [DIR]] [--mat model.mat] [--json]
+                   [--force]
     derivs run CASE [--level L] [--aero cfd|quasi-steady|...] [--out results.h5] [--json]
-               [--force]
+               [--quiet] [--force]
     derivs report results.h5 [--out DIR] [--published FILE] [--no-figures]
 
 Inputs, options and output paths are checked before anything is computed or
@@ -21,8 +22,16 @@ import sys
 from pathlib import Path
 
 from derivs.aero import AERO_MODELS
-from flapcfd.cli import dispatch
+from flapcfd.cli import dispatch, wrapped
 from flapcfd.config import ConfigError
+
+#: Rough wall seconds per wing-beat cycle of one CFD evaluation on one core of
+#: a 2-core machine (docs/solver-performance.md, 30 sub-iterations per step),
+#: for the plan `derivs run --aero cfd` prints before it starts.
+_SECONDS_PER_CYCLE = {"smoke": 2.0, "coarse": 90.0, "medium": 600.0, "fine": 2000.0,
+                      "paper": 4000.0}
+#: Cycles one evaluation typically runs (periodic after 3-8).
+_CYCLES_PER_EVALUATION = 5
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
@@ -55,10 +64,13 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
                     f"would drop its {', '.join(pipeline)} (write it to another file, or add "
                     "--force to replace the file)")
     figures = args.figures
-    if figures is None and args.out:
-        figures = str(Path(args.out).with_suffix("")) + "_figures"
+    if figures == "" or (figures is None and args.out):  # the default folder
+        figures = (str(Path(args.out).with_suffix("")) if args.out
+                   else (dset.name or Path(args.file).stem)) + "_figures"
     if figures:
         check_output(figures, None, folder=True, option="--figures")
+    if args.mat:
+        check_output(args.mat, None, force=True, option="--mat")
     analysis = analyze(dset, settings)
     written: list[str] = []
     if args.out:
@@ -66,6 +78,13 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         written.append(args.out)
     if figures:
         written += [str(p) for p in write_figures(analysis, figures)]
+    if args.mat:
+        from derivs.linear.export import write_mat
+
+        write_mat(args.mat, analysis.model, m_plus=dset.m_plus, Iy_plus=dset.Iy_plus,
+                  g_plus=dset.g_plus, wingbeat_frequency_hz=dset.wingbeat_frequency_hz,
+                  gains={name: d.K for name, d in analysis.designs.items()})
+        written.append(str(args.mat))
     if args.json:
         summary = analysis.summary()
         summary["source"] = dset.source
@@ -100,12 +119,30 @@ def _resume_command(args: argparse.Namespace, out: Path) -> str:
     return shlex.join(argv)
 
 
+def _cfd_plan(dcase, comm) -> str:
+    """What ``derivs run --aero cfd`` is about to do, and about how long it takes."""
+    level = dcase.case["cfd"]["level"]
+    ranks = 1 if comm is None else comm.Get_size()
+    n = dcase.series.n_points + 4  # the series, and a trim of a base point and 3 columns or so
+    text = (f"[derivs] the CFD pipeline on grid level {level!r}: about {n} CFD evaluations "
+            f"(a trim, then {dcase.series.n_points} series points), each run until periodic "
+            f"(typically 3-8 wing beats), on {ranks} process(es)")
+    per_cycle = _SECONDS_PER_CYCLE.get(level)
+    if per_cycle is not None:
+        hours = n * _CYCLES_PER_EVALUATION * per_cycle / ranks / 3600.0
+        took = f"{hours * 60:.0f} min" if hours < 1.5 else f"{hours:.1f} h"
+        text += (f"; expect roughly {took} on a 2-core machine (the log's estimate after the "
+                 "first evaluations is better)")
+    return text + ("; stop it with Ctrl-C and run the same command again to resume.  For the "
+                   "same pipeline in seconds use --aero quasi-steady.")
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
 
     from derivs.aero import EvaluationFailed, make_model
     from derivs.case import load_derivs_case
     from derivs.parallel import PipelineError, mpi_world
-    from derivs.pipeline import default_output, run_pipeline, with_level
+    from derivs.pipeline import default_output, log_stderr, run_pipeline, with_level
     from derivs.resultsfile import FORMAT
     from derivs.store import StoreLockedError, StoreMismatchError
     from derivs.trim import TrimError
@@ -130,8 +167,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         out.unlink()
     runs_existed = runs_dir.exists()
     model = make_model(args.aero, dcase.case, args.level, runs_dir)
+    if args.aero == "cfd" and rank == 0 and not args.quiet:
+        print(_cfd_plan(dcase, comm), file=sys.stderr, flush=True)
+    log = (lambda line: None) if args.quiet else log_stderr
     try:
-        result = run_pipeline(dcase, model, out, comm=comm)
+        result = run_pipeline(dcase, model, out, comm=comm, log=log)
     except (StoreLockedError, StoreMismatchError, TrimError, PipelineError,
             EvaluationFailed) as exc:
         if rank == 0:
@@ -173,27 +213,71 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     """The ``derivs`` argument parser, with the ``analyze``, ``run`` and
     ``report`` subcommands (``--aero`` choices from :data:`derivs.aero.AERO_MODELS`)."""
-    p = argparse.ArgumentParser(prog="derivs", description=__doc__.split("\n\n")[0])
+    from derivs import __version__
+
+    raw = argparse.RawDescriptionHelpFormatter
+    p = argparse.ArgumentParser(
+        prog="derivs", formatter_class=raw,
+        description=wrapped("Stability and control derivatives of a hovering insect and its "
+                            "linear flight dynamics: the whole pipeline from a case file "
+                            "(derivs run: trim, series, fits, derivatives, analysis), the "
+                            "analysis of a derivative set (derivs analyze) and a report of a "
+                            "results file (derivs report)."),
+        epilog="examples:\n"
+        "  derivs run cases/hoverfly.toml --aero quasi-steady        # seconds\n"
+        "  mpiexec -n 2 derivs run cases/hoverfly.toml --aero cfd --level smoke  # minutes\n"
+        "  derivs analyze cases/hoverfly-published-derivatives.toml --figures --mat model.mat\n"
+        "  derivs report results/hoverfly-cfd-smoke.h5\n"
+        "docs: docs/pipeline.md, docs/method.md, docs/python-api.md, docs/case-files.md")
+    p.add_argument("--version", action="version", version=f"derivs {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
-    a = sub.add_parser("analyze", help="linear flight-dynamics analysis of a derivative set")
+    a = sub.add_parser(
+        "analyze", formatter_class=raw,
+        help="linear flight-dynamics analysis of a derivative set",
+        description=wrapped("The linear analysis of a derivative set (TOML, or the "
+                            "derivatives of a results file): system and control matrices, "
+                            "natural modes with damping ratio and natural frequency, modal "
+                            "decomposition, controllability, feedback designs (gains c = +K x) "
+                            "and responses; printed as a report, or as JSON."),
+        epilog="example:\n  derivs analyze cases/hoverfly-published-derivatives.toml "
+        "--out hoverfly.h5 --mat hoverfly.mat")
     a.add_argument("file", help="derivative set (TOML) or a results HDF5 file")
     a.add_argument("--out", help="write the derivatives and the analysis to this HDF5 file")
     a.add_argument(
-        "--figures",
-        help="write PNG figures into this folder (default with --out: OUT without .h5 + "
-        "'_figures')",
+        "--figures", nargs="?", const="", metavar="DIR",
+        help="write PNG figures into DIR (without DIR: OUT without .h5 + '_figures' with "
+        "--out, else <set name>_figures; with --out they are written anyway)",
     )
+    a.add_argument("--mat", metavar="FILE",
+                   help="write the linear model as a MATLAB file: A, B, state and input names "
+                   "and units, the scaling and every design's gains (c = +K x)")
     a.add_argument("--json", action="store_true", help="print a JSON summary to stdout")
     a.add_argument("--force", action="store_true",
                    help="replace an --out file of another kind, or a pipeline's results file")
     a.set_defaults(func=_cmd_analyze)
 
-    r = sub.add_parser("run", help="trim, series, derivatives and analysis from a case")
+    r = sub.add_parser(
+        "run", formatter_class=raw, help="trim, series, derivatives and analysis from a case",
+        description=wrapped("The whole pipeline of a case: the trim (αd, αu, φ̄ that balance "
+                            "the weight), the series in u, w, q and the four controls, their "
+                            "fits, the stability and control derivatives and the linear "
+                            "analysis, into one results file.  Every finished evaluation is "
+                            "stored at once: run the same command again after an interruption "
+                            "to resume.  With the CFD (the default) it says before it starts "
+                            "what it will do and roughly how long it takes; under mpiexec the "
+                            "evaluations are spread over the processes."),
+        epilog="examples:\n"
+        "  derivs run cases/hoverfly.toml --aero quasi-steady --json\n"
+        "  mpiexec -n 2 derivs run cases/hoverfly.toml --aero cfd --level smoke\n"
+        "grid levels: smoke (minutes), coarse (hours), medium, fine, paper (grids/levels.toml)")
     r.add_argument("case", help="case file (TOML)")
-    r.add_argument("--level", help="grid level; default: the case's")
+    r.add_argument("--level", help="CFD grid level (smoke, coarse, medium, fine, paper); "
+                   "default: the case's [cfd] level")
     r.add_argument("--aero", default="cfd", choices=list(AERO_MODELS),
-                   help="aerodynamic model (default: cfd)")
+                   help="aerodynamic model: cfd (default; minutes to hours), quasi-steady "
+                   "(seconds), analytic (a test stand-in)")
+    r.add_argument("--quiet", action="store_true", help="no progress lines")
     r.add_argument("--out", default=None,
                    help="results HDF5 file, also the run store a killed run resumes from "
                         "(default: results/<case>-<aero>[-<level>].h5)")
@@ -202,7 +286,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replace an --out file of another kind (not a derivs results file)")
     r.set_defaults(func=_cmd_run)
 
-    rep = sub.add_parser("report", help="write a report with figures from a results file")
+    rep = sub.add_parser(
+        "report", formatter_class=raw, help="write a report with figures from a results file",
+        description=wrapped("A Markdown report of a results file: equilibrium, series with "
+                            "their fits, derivatives beside a published set, the analysis, and "
+                            "figures."),
+        epilog="example:\n  derivs report results/hoverfly-cfd-smoke.h5 --published "
+        "cases/hoverfly-published-derivatives.toml")
     rep.add_argument("results", help="results HDF5 file")
     rep.add_argument("--out", help="folder for the report (default: <results>-report/ beside "
                                    "the file)")

@@ -307,7 +307,9 @@ def write_report(results: str | Path, out: str | Path | None = None,
                      f"`{pub.source}` ({pub.description}). Ratio = this run / {ref_label} "
                      "(— where that value is 0).")
     else:
-        parts.append("## Derivatives\n\nNo published set to compare with.")
+        parts.append("## Derivatives\n\nNo published set to compare with (give one with "
+                     "`derivs report RESULTS --published FILE`, a derivative set such as "
+                     "cases/hoverfly-published-derivatives.toml).")
     head = ["derivative", "this run", "fit residual (RMS)", "std. error"]
     if pvals is not None:
         head += [ref_label, "ratio"]

@@ -151,6 +151,11 @@ def format_quality(q: dict[str, Any]) -> str:
         f"{q['negative_volumes']} cells with volume <= 0",
         f"  skewness:           max {q['max_skewness']:.3f} at cell {q['max_skewness_cell']}, "
         f"99 % of cells <= {q['skewness_p99']:.3f}, mid-span max {q['max_skewness_midspan']:.3f}",
+        "                      (0: orthogonal corners, 1: a degenerate cell; the maximum 1 is"
+        " expected at",
+        "                      the collapsed cut cells beyond the span ends, where the section"
+        " is a sheet;",
+        "                      what matters is the 99 % value and mid-span, docs/grid.md)",
         f"  max aspect ratio:   {q['max_aspect_ratio']:.0f}",
         f"  wall orthogonality: {q['wall_orthogonality_plane_deg']:.2f} deg in the span planes, "
         f"{q['wall_orthogonality_max_deg']:.2f} deg in 3-D (planform edge slope)",

@@ -290,6 +290,9 @@ class FlowSolver:
     levels); :meth:`set_flow` sets another one.
     """
 
+    #: Its kernels are numba-compiled (a run says so before the first step).
+    jit = True
+
     def __init__(
         self,
         grid_nodes: Any,

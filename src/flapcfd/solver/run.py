@@ -79,6 +79,9 @@ GRID_KEYS = (
     ("cfd", "level"),
 )
 
+#: Whether this process has run a solver step (its numba kernels are loaded).
+_KERNELS_READY = False
+
 #: A step whose final residual exceeds its first by this factor has blown up.
 BLOWUP_FACTOR = 1e6
 
@@ -342,7 +345,8 @@ class StepProgress(Observer):
                 "periodic" if change < tol else "not periodic")
         h = run.history
         unconv = int((~h.last("converged", run.spc).astype(bool)).sum())
-        note = f", not converged in {unconv} of {run.spc} steps" if unconv else ""
+        note = (f", not converged in {unconv} of {run.spc} steps (raise [cfd] "
+                f"max_subiterations, or see docs/solver.md on the criterion)" if unconv else "")
         run.say(f"cycle {c} done: mean CV {CV:+.5f} CH {CH:+.5f} CM {CM:+.5f} | {flag} | "
                 f"{h.last('wall_s', run.spc).sum():.1f} s, "
                 f"{h.last('n_sub', run.spc).mean():.1f} sub-iterations/step{note}")
@@ -719,6 +723,12 @@ class CfdRun:
         def complete() -> bool:
             return self.steps > 0 and self.steps % self.spc == 0 and stop(self)
 
+        global _KERNELS_READY
+        compiles = getattr(self.setup.solver, "jit", False) and not _KERNELS_READY
+        if compiles:
+            self.say("preparing the solver kernels: loaded from numba's cache, or compiled on "
+                     "the first run on this machine (about 2-4 min on 2 cores, once; "
+                     "`flapcfd compile CASE` does it ahead)")
         threads = getattr(self.setup.solver, "threads", None)
         ni, nj, nk = self.setup.nodes.shape[:3]
         self.say(f"level {self.level}: {ni}x{nj}x{nk} nodes, {self.spc} steps per cycle"
@@ -729,6 +739,11 @@ class CfdRun:
                     if sigint.pending:
                         raise KeyboardInterrupt
                     info, row = self._advance()
+                    if compiles:
+                        compiles, _KERNELS_READY = False, True
+                        if row["wall_s"] > 10.0:
+                            self.say(f"solver kernels ready after {row['wall_s']:.0f} s "
+                                     "(compiled and cached; later runs start at once)")
                     for obs in self.observers:
                         obs.step(self, info, row)
                     if self.steps % self.spc == 0:
