@@ -214,9 +214,41 @@ def test_run_files_hold_only_what_the_schema_documents(hoverfly_case, tmp_path, 
             if name not in names and leaf not in words and not prefix:
                 missing.append(name)
             for a in obj.attrs:
-                if a not in names and a not in ("doc", "unit", "CLASS", "NAME", "REFERENCE_LIST",
+                if a not in names and a not in ("doc", "units", "CLASS", "NAME", "REFERENCE_LIST",
                                                 "DIMENSION_LIST", "_Netcdf4Dimid"):
                     missing.append(f"{name} attr {a}")
 
         f.visititems(visit)
     assert not missing, "not in docs/hdf5-schema.md (Run files): " + ", ".join(missing)
+
+
+def test_every_dataset_has_its_units(hoverfly_case, tmp_path):
+    """One attribute name, `units`, on every dataset of a pipeline's results
+    file, an analysis file and a run file; time in wing beats."""
+    from fakes import fake_factory
+
+    from flapcfd.solver.run import run_case
+
+    dcase = derivs_case(hoverfly_case)
+    run_pipeline(dcase, AnalyticAero(dcase.case), tmp_path / "r.h5", log=lambda line: None)
+    assert main(["analyze", str(tmp_path / "r.h5"), "--out", str(tmp_path / "a.h5")]) == 0
+    case = hoverfly_case.with_values(cfd={"steps_per_cycle": 8, "level": "smoke"})
+    run_case(case, cycles=2, out=tmp_path / "run.h5", progress=None,
+             setup_factory=fake_factory())
+    for name in ("r.h5", "a.h5", "run.h5"):
+        bare, spellings = [], set()
+        with h5py.File(tmp_path / name, "r") as f:
+            def visit(path, obj):
+                if not isinstance(obj, h5py.Dataset) or "/meta/" in path \
+                        or path.startswith("checkpoint/"):
+                    return  # a model's own meta, the solver's own state
+                if "unit" in obj.attrs:
+                    bare.append(f"{path}: 'unit'")
+                if "units" not in obj.attrs:
+                    bare.append(path)
+                elif path.endswith("/t") or path == "t":
+                    spellings.add(str(obj.attrs["units"]))
+
+            f.visititems(visit)
+        assert not bare, f"{name}: datasets without units: {bare}"
+        assert spellings <= {"wing beats"}, (name, spellings)

@@ -70,7 +70,7 @@ def test_run_file_schema(tmp_path):
             assert f.attrs[key] == getattr(rec, key)
         for key in HISTORY_KEYS:
             ds = f["history"][key]
-            assert ds.shape[0] == 3 * N and "doc" in ds.attrs and "unit" in ds.attrs
+            assert ds.shape[0] == 3 * N and "doc" in ds.attrs and "units" in ds.attrs
             if key != "t":
                 assert ds.dims[0][0] == f["history/t"]
         assert f["history/n_sub"].dtype == np.int64 and f["history/converged"].dtype == bool
@@ -215,6 +215,6 @@ def test_vtk_series_is_read_back_by_meshio(tmp_path):
             uu = u @ R.T if body else u
             np.testing.assert_allclose(m.cell_data["u"][0], uu.reshape(-1, 3, order="F"))
     with h5py.File(w.h5) as f:
-        assert f["snapshots/early/p"].attrs["unit"] == "rho U^2"
+        assert f["snapshots/early/p"].attrs["units"] == "rho U^2"
         assert "wing-frame" in f["snapshots/early/u"].attrs["doc"]
         assert "name" in f["input/case"][()].decode()

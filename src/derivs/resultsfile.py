@@ -275,7 +275,9 @@ def write_run(f: h5py.File, key: str, point: EvalPoint, result: RunResult, *, mo
         g.attrs["checkpoint"] = checkpoint
     for name in _HISTORIES:
         g.create_dataset(name, data=np.asarray(getattr(result, name), dtype=float))
-    g["t"].attrs["units"] = "wing-beat cycles"
+    for name in _HISTORIES:
+        g[name].attrs["units"] = ("wing beats" if name == "t" else
+                                  "1/2 rho U^2 St c" if name.endswith("CM") else "1/2 rho U^2 St")
     _write_meta(g.create_group("meta"), result.meta)
     seal(g)
 
@@ -400,6 +402,7 @@ def write_equilibrium(f: h5py.File, eq: Equilibrium) -> None:
     group.attrs["request"] = json.dumps(eq.request)
     r = group.create_dataset("residual", data=eq.residual)
     r.attrs["names"] = list(CONDITIONS)
+    r.attrs["units"] = "1 (X+, Z+ + W+, M+)"
     j = group.create_dataset("jacobian", data=eq.jacobian)
     j.attrs["rows"] = list(CONDITIONS)
     j.attrs["columns"] = list(UNKNOWNS)
@@ -412,8 +415,13 @@ def write_equilibrium(f: h5py.File, eq: Equilibrium) -> None:
     inputs = h.create_dataset("inputs", data=np.array([e.point.as_array()
                                                       for e in eq.history]))
     inputs.attrs["columns"] = list(eq.point.as_dict())
+    inputs.attrs["units"] = "rad (angles), U (u_plus, w_plus), 1/t_w (q_plus)"
     res = h.create_dataset("residual", data=np.array([e.residual for e in eq.history]))
     res.attrs["columns"] = list(CONDITIONS)
+    res.attrs["units"] = "1 (X+, Z+ + W+, M+)"
+    h["iteration"].attrs["units"] = "1 (0: the start)"
+    h["role"].attrs["units"] = "text"
+    h["key"].attrs["units"] = "text (the run's key in runs/)"
     seal(group)
 
 
@@ -486,8 +494,10 @@ def write_series(f: h5py.File, series: Mapping[str, Series]) -> None:
         group.attrs["fit_order"] = s.fits["X"].order
         group.create_dataset("offset", data=s.offsets).attrs["units"] = unit
         for force in FORCES:
-            group.create_dataset(force, data=s.forces[force])
+            ds = group.create_dataset(force, data=s.forces[force])
+            ds.attrs["units"] = "1 (" + {"X": "X+", "Z": "Z+", "M": "M+"}[force] + ")"
         group.create_dataset("key", data=list(s.keys), dtype=h5py.string_dtype())
+        group["key"].attrs["units"] = "text (the run's key in runs/)"
         for force in FORCES:
             fit = s.fits[force]
             g = fg.create_group(derivative_name(force, s.variable))
@@ -500,6 +510,7 @@ def write_series(f: h5py.File, series: Mapping[str, Series]) -> None:
             g.attrs["units"] = "1/rad" if unit == "rad" else "1"  # u+, w+, q+ are ratios
             c = g.create_dataset("coefficients", data=fit.coefficients)
             c.attrs["doc"] = "a_0 .. a_order of sum a_k x^k, x the offset from equilibrium"
+            c.attrs["units"] = f"a_k in 1/({unit})^k" if unit != "1" else "1"
     seal(sg)
     seal(fg)
 
@@ -694,12 +705,16 @@ def write_linear(f: h5py.File, analysis: LinearAnalysis) -> None:
     g["index"] = np.array([mode.index for mode in analysis.modes])
     g["kind"] = np.array([mode.kind for mode in analysis.modes], dtype=h5py.string_dtype())
     g["stable"] = np.array([mode.stable for mode in analysis.modes])
+    for key, units in (("index", "1 (1-based mode number)"), ("kind", "text"),
+                       ("stable", "bool")):
+        g[key].attrs["units"] = units
     for key in ("period", "time_to_double", "time_to_half"):
         g[key] = np.array([_nan(getattr(mode, key)) for mode in analysis.modes])
         g[key].attrs["units"] = "wing beats"
         g[key + "_s"] = np.array([_nan(getattr(mode, key + "_s")) for mode in analysis.modes])
         g[key + "_s"].attrs["units"] = "s"
     g["reference"] = np.array([mode.reference for mode in analysis.modes])
+    g["reference"].attrs["units"] = "state index (0-based, into linear.attrs['states'])"
     _ds(g, "eigenvector_magnitude", np.column_stack([mode.magnitude for mode in analysis.modes]),
         rows=STATES, cols=None, units="1 (relative to the reference state)")
     _ds(g, "eigenvector_phase_deg", np.column_stack([mode.phase_deg for mode in analysis.modes]),
@@ -724,6 +739,10 @@ def write_linear(f: h5py.File, analysis: LinearAnalysis) -> None:
         g["pbh_margin"] = c.pbh_margin
         g["authority"] = c.authority
         g["controllable"] = c.controllable
+        for key, units in (("subsets", "text (controls joined by +)"), ("kalman_rank", "1"),
+                           ("kalman_sigma_ratio", "1 (sigma_min / sigma_max)"),
+                           ("pbh_margin", "1"), ("authority", "1"), ("controllable", "bool")):
+            g[key].attrs["units"] = units
         g.attrs["rank_rtol"] = c.rank_rtol
         g.attrs["authority_threshold"] = c.authority_threshold
     g = group.create_group("designs")
@@ -736,9 +755,14 @@ def write_linear(f: h5py.File, analysis: LinearAnalysis) -> None:
         dg.attrs["gain_meaning"] = [d.gain_meaning[k] for k in d.gains]
         dg["gains"] = np.array(list(d.gains.values()), dtype=float)
         _ds(dg, "K", d.K, rows=CONTROLS, cols=STATES, units="rad per state unit")
+        dg["K"].attrs["convention"] = "c = +K x (python-control: u = -K x)"
+        dg["gains"].attrs["units"] = "rad per state unit (gain_meaning names each)"
+        dg["gains"].attrs["convention"] = "c = +K x (python-control: u = -K x)"
         dg["target_poles"] = d.target_poles.astype(complex)
         dg["closed_loop_eigenvalues"] = d.closed_loop_eigenvalues
         dg["subsystem_eigenvalues"] = d.subsystem_eigenvalues.astype(complex)
+        for key in ("target_poles", "closed_loop_eigenvalues", "subsystem_eigenvalues"):
+            dg[key].attrs["units"] = "1/wing beat"
     g = group.create_group("responses")
     g.attrs["order"] = _strs(analysis.responses)
     for name, r in analysis.responses.items():

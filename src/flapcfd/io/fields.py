@@ -80,7 +80,7 @@ class FieldWriter:
             stamp(f, "flapcfd-fields", {"case": case_text} if case_text else None)
             checked(f).create_dataset("grid/xyz", data=self.nodes)
             f["grid/xyz"].attrs["doc"] = "node coordinates, wing frame, units of c"
-            f["grid/xyz"].attrs["unit"] = "mean chord c"
+            f["grid/xyz"].attrs["units"] = "mean chord c"
 
     def _same_grid(self) -> bool:
         try:
@@ -135,7 +135,7 @@ class FieldWriter:
                 data["u_body"] = u @ R_bw.T
             for name, a in data.items():
                 ds = checked(g).create_dataset(name, data=a)
-                ds.attrs["doc"], ds.attrs["unit"] = FIELD_DOCS[name]
+                ds.attrs["doc"], ds.attrs["units"] = FIELD_DOCS[name]
             index = sorted(((float(s.attrs["t"]), name) for name, s in snaps.items()))
         self._write_xdmf(self.xmf, index, "grid/xyz", "{}/u")
         self.vtk_dir.mkdir(exist_ok=True)

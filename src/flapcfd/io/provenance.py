@@ -43,7 +43,8 @@ def stamp(f: h5py.File, kind: str, inputs: dict[str, str] | None = None) -> None
     for name, text in (inputs or {}).items():
         if name in grp:
             del grp[name]
-        grp.create_dataset(name, data=text, dtype=h5py.string_dtype())
+        ds = grp.create_dataset(name, data=text, dtype=h5py.string_dtype())
+        ds.attrs["units"] = "text (the input file, TOML)"
 
 
 def read_stamp(f: h5py.File) -> dict[str, str]:

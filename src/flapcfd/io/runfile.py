@@ -44,7 +44,7 @@ RUN_FORMAT = "flapcfd-run"
 #: Per-step histories of a run file, with their meaning and unit (the
 #: datasets' ``doc`` and ``unit`` attributes).
 HISTORY_KEYS: dict[str, tuple[str, str]] = {
-    "t": ("time at the end of the step, from the start of the run", "cycles"),
+    "t": ("time at the end of the step, from the start of the run", "wing beats"),
     "CV": ("vertical force coefficient C_V = -Z+, both wings, body axes", "1/2 rho U^2 St"),
     "CH": ("horizontal force coefficient C_H = X+, both wings, body axes", "1/2 rho U^2 St"),
     "CM": ("pitching moment coefficient C_M = M+ about the CM, both wings", "1/2 rho U^2 St c"),
@@ -179,7 +179,7 @@ def write_run(path: str | Path, rec: RunRecord) -> None:
         for key, (doc, unit) in HISTORY_KEYS.items():
             data = np.asarray(rec.history[key], dtype=_HISTORY_DTYPES.get(key, np.float64))
             ds = h.create_dataset(key, data=data)
-            ds.attrs["doc"], ds.attrs["unit"] = doc, unit
+            ds.attrs["doc"], ds.attrs["units"] = doc, unit
         h["t"].make_scale("t")
         for key in HISTORY_KEYS:
             if key != "t":
@@ -187,10 +187,12 @@ def write_run(path: str | Path, rec: RunRecord) -> None:
         c = f.create_group("cycles")
         c.create_dataset("index", data=np.arange(1, n_cycles + 1, dtype=np.int64))
         c["index"].attrs["doc"] = "cycle number, from the start of the run"
+        c["index"].attrs["units"] = "1"
         c["index"].make_scale("cycle")
         for key in ("CV", "CH", "CM"):
             ds = c.create_dataset(key, data=means[key])
             ds.attrs["doc"] = f"mean of history/{key} over each completed cycle"
+            ds.attrs["units"] = HISTORY_KEYS[key][1]
             ds.dims[0].attach_scale(c["index"])
         if rec.state is not None:
             cp = f.create_group("checkpoint")
