@@ -172,3 +172,19 @@ def test_run_quiet_and_the_cfd_plan(hoverfly_case, tmp_path, capsys):
     plan = _cfd_plan(load_derivs_case(hoverfly_case.source), None)
     assert "about 32 CFD evaluations" in plan and "--aero quasi-steady" in plan
     assert "expect roughly" in plan and "resume" in plan
+
+
+def test_json_summaries_say_what_they_are(published, hoverfly_case, tmp_path, capsys):
+    """Both summaries carry a format name and version, the analysed
+    derivatives with m+, Iy+, g+, the gain convention, and name angles by unit."""
+    a = _json(capsys, ["analyze", str(published), "--json"])
+    assert a["format"] == "derivs-analysis-summary" and a["format_version"] >= 2
+    assert a["derivatives"]["m_plus"] == pytest.approx(64.24)
+    assert a["derivatives"]["stability"]["Xu"] == pytest.approx(-1.28)
+    assert "c = +K x" in a["gain_convention"]
+    r = _json(capsys, ["run", hoverfly_case.source, "--aero", "analytic", "--json", "--quiet",
+                       "--out", str(tmp_path / "r.h5")])
+    assert r["format"] == "derivs-run-summary"
+    assert {"alpha_d_deg", "alpha_u_deg", "phi_bar_deg", "Phi_deg"} <= set(r["equilibrium"])
+    assert "alpha_d" not in r["equilibrium"]
+    assert r["derivatives"]["g_plus"] == pytest.approx(hoverfly_case.ref.g_plus)

@@ -222,7 +222,7 @@ def test_cli_json_summary(hoverfly_case, tmp_path, capsys):
                 "controllable_subsets", "designs", "equilibrium", "derivatives"):
         assert key in s, key
     eq = s["equilibrium"]
-    assert 30 < eq["alpha_d"] < 36 and 30 < eq["alpha_u"] < 36 and 0 < eq["phi_bar"] < 6
+    assert 30 < eq["alpha_d_deg"] < 36 and 30 < eq["alpha_u_deg"] < 36 and 0 < eq["phi_bar_deg"] < 6
     assert set(eq["residuals"]) == {"X", "Z_plus_W", "M"} and eq["converged"]
     assert list(s["derivatives"]["stability"]) == list(STABILITY_NAMES)
     assert list(s["derivatives"]["control"]) == list(CONTROL_NAMES)

@@ -22,8 +22,8 @@ def test_section_holds_the_files_numbers(results):
     text = pipeline_section(results.out, title="T", command="make run", wall_s=600.0,
                             load="1.00–2.00 (mean 1.50, 3 samples)", commit="abc1234")
     e = results.equilibrium.summary()
-    assert f"| αd (deg) | {e['alpha_d']:.3f} | 33 |" in text
-    assert f"| φ̄ (deg) | {e['phi_bar']:.3f} | 2.4 |" in text
+    assert f"| αd (deg) | {e['alpha_d_deg']:.3f} | 33 |" in text
+    assert f"| φ̄ (deg) | {e['phi_bar_deg']:.3f} | 2.4 |" in text
     mu = results.derivatives.stability["Mu"]
     assert f"| Mu⁺ | {mu:+.4f} | +2.32 | {mu / 2.32:.3f} |" in text
     assert "| Zq⁺ |" in text and "| +0.00 | — |" in text
@@ -102,7 +102,7 @@ def test_runs_of_another_case_in_the_store_are_not_counted(hoverfly_case, repo_r
     # the 28-point file beside it: equilibrium, derivatives and eigenvalues
     text = pipeline_section(copy, title="T", command="derivs run",
                             compare=((results.out, "28-point"),))
-    ad = f"{results.equilibrium.summary()['alpha_d']:.3f}"
+    ad = f"{results.equilibrium.summary()['alpha_d_deg']:.3f}"
     assert f"| αd (deg) | {ad} | 33 | {ad} |" in text
     assert "| mode | this run | kind | 28-point | published | kind |" in text
     lam = results.analysis.modes[0].eigenvalue

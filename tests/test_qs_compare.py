@@ -31,7 +31,7 @@ def test_section_sets_the_two_models_side_by_side(files, hoverfly_case, tmp_path
     a = AnalyticAero(hoverfly_case).evaluate(point)
     assert f"| C̄_V | {a.cycle_CV[-1]:+.4f} | {q.cycle_CV[-1]:+.4f} |" in text
     e_q, e_a = qs.equilibrium.summary(), other.equilibrium.summary()
-    assert f"| αd (deg) | {e_a['alpha_d']:.3f} | {e_q['alpha_d']:.3f} | 33 |" in text
+    assert f"| αd (deg) | {e_a['alpha_d_deg']:.3f} | {e_q['alpha_d_deg']:.3f} | 33 |" in text
     zw_a, zw_q = other.derivatives.stability["Zw"], qs.derivatives.stability["Zw"]
     assert f"| Zw⁺ | {zw_a:+.4f} | {zw_q:+.4f} | -1.26 | {zw_q / zw_a:.2f} |" in text
     assert "| Ma2⁺ |" in text

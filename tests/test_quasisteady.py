@@ -339,7 +339,7 @@ def test_pipeline_end_to_end_in_seconds(repo_root, tmp_path, capsys):
               f"{summary['evaluations']['evaluated']} evaluations")
     eq = summary["equilibrium"]
     assert eq["converged"] and summary["aero_model"] == "quasi-steady"
-    assert eq["alpha_d"] == pytest.approx(19.9, abs=0.5)  # degrees in the summary
+    assert eq["alpha_d_deg"] == pytest.approx(19.9, abs=0.5)  # degrees in the summary
     d = summary["derivatives"]
     assert d["stability"]["Xu"] < 0 and d["control"]["Mphibar"] < 0 and d["control"]["ZPhi"] < 0
     assert summary["evaluations"]["evaluated"] > 30 and out.is_file()

@@ -37,7 +37,7 @@ def test_report_has_every_section_and_figure(results, repo_root, capsys):
     for name in links:
         assert (folder / name).stat().st_size > 1000, name
     # the equilibrium found, in degrees, and the model's own description
-    alpha_d = results.equilibrium.summary()["alpha_d"]
+    alpha_d = results.equilibrium.summary()["alpha_d_deg"]
     assert f"| αd (deg) | {alpha_d:.3f} | 33 |" in text
     assert "analytic stand-in" in text
 

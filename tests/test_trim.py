@@ -126,7 +126,7 @@ def test_equilibrium_writes_itself(model, start, hoverfly_case, tmp_path):
         assert g.attrs["start_from"] == "given"
         assert json.loads(g.attrs["request"]) == trim_request(start, TrimSettings())
     s = eq.summary()
-    assert s["alpha_d"] == pytest.approx(math.degrees(eq.point.alpha_d))
+    assert s["alpha_d_deg"] == pytest.approx(math.degrees(eq.point.alpha_d))
     assert set(s["residuals"]) == {"X", "Z_plus_W", "M"}
 
 

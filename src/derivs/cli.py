@@ -86,7 +86,10 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
                   gains={name: d.K for name, d in analysis.designs.items()})
         written.append(str(args.mat))
     if args.json:
-        summary = analysis.summary()
+        from derivs._version import summary_header
+
+        summary = {**summary_header("derivs-analysis-summary"), **analysis.summary()}
+        summary["derivatives"] = dset.summary()
         summary["source"] = dset.source
         summary["files"] = written
         print(json.dumps(summary, indent=2, allow_nan=False))

@@ -157,6 +157,15 @@ class DerivativeSet:
     case_text: str = ""
     case_path: str = ""
 
+    def summary(self) -> dict[str, object]:
+        """JSON-ready: the derivatives by name (``stability``; ``control``,
+        per radian, or ``None``) and the scaling they go with (``m_plus``,
+        ``Iy_plus``, ``g_plus``, ``wingbeat_frequency_hz``)."""
+        return {"stability": dict(self.stability),
+                "control": None if self.control is None else dict(self.control),
+                "m_plus": self.m_plus, "Iy_plus": self.Iy_plus, "g_plus": self.g_plus,
+                "wingbeat_frequency_hz": self.wingbeat_frequency_hz}
+
     def __post_init__(self) -> None:
         if set(self.stability) != set(STABILITY_NAMES):
             raise ConfigError(

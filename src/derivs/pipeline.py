@@ -31,6 +31,7 @@ from typing import Any
 from flapcfd.case import Case
 from flapcfd.results import RunResult
 
+from derivs._version import summary_header
 from derivs.aero import AeroModel
 from derivs.parallel import MPIExecutor, SerialExecutor, Task
 from derivs.problem import VARIABLES, EvalPoint
@@ -209,7 +210,7 @@ class PipelineResult:
         ``derivatives`` (``stability``, ``control`` by name), ``fits``
         (residual and standard error of each derivative) and the
         evaluation counts."""
-        out = self.analysis.summary()
+        out = {**summary_header("derivs-run-summary"), **self.analysis.summary()}
         fits: dict[str, Any] = {}
         for s in self.series.values():
             fits.update(s.summary()["fits"])
@@ -218,8 +219,7 @@ class PipelineResult:
             "aero_model": self.model_name,
             "results_file": str(self.out),
             "equilibrium": self.equilibrium.summary(),
-            "derivatives": {"stability": dict(self.derivatives.stability),
-                            "control": dict(self.derivatives.control or {})},
+            "derivatives": self.derivatives.summary(),
             "fits": fits,
             "evaluations": {"evaluated": self.n_evaluated, "reused": self.n_reused},
         })
@@ -235,8 +235,9 @@ class PipelineResult:
 
         e = self.equilibrium.summary()
         r = e["residuals"]
-        head = (f"{self.case_name} ({self.model_name}): equilibrium alpha_d {e['alpha_d']:.3f}, "
-                f"alpha_u {e['alpha_u']:.3f}, phi_bar {e['phi_bar']:.3f} deg; residuals X+ "
+        head = (f"{self.case_name} ({self.model_name}): equilibrium alpha_d "
+                f"{e['alpha_d_deg']:.3f}, alpha_u {e['alpha_u_deg']:.3f}, phi_bar "
+                f"{e['phi_bar_deg']:.3f} deg; residuals X+ "
                 f"{r['X']:+.1e}, Z+ + W+ {r['Z_plus_W']:+.1e}, M+ {r['M']:+.1e} after "
                 f"{e['iterations']} step(s)")
         parts = [head, linear_report.derivatives_section(self.derivatives),

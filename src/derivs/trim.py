@@ -175,13 +175,13 @@ class Equilibrium:
         return len(self.history)
 
     def summary(self) -> dict[str, Any]:
-        """JSON-ready: angles in degrees, residuals, convergence."""
+        """JSON-ready: angles in degrees (keys ``*_deg``), residuals, convergence."""
         p = self.point
         return {
-            "alpha_d": math.degrees(p.alpha_d),
-            "alpha_u": math.degrees(p.alpha_u),
-            "phi_bar": math.degrees(p.phi_bar),
-            "Phi": math.degrees(p.Phi),
+            "alpha_d_deg": math.degrees(p.alpha_d),
+            "alpha_u_deg": math.degrees(p.alpha_u),
+            "phi_bar_deg": math.degrees(p.phi_bar),
+            "Phi_deg": math.degrees(p.Phi),
             "residuals": {c: float(r) for c, r in zip(CONDITIONS, self.residual)},
             "tolerance": self.tolerance,
             "converged": self.converged,
