@@ -71,3 +71,17 @@ def test_damping_ratio_and_natural_frequency(published):
     assert osc.damping_ratio < 0  # the unstable oscillation
     assert osc.natural_frequency_hz == pytest.approx(abs(lam) * 160.0 / (2 * math.pi))
     assert [m.damping_ratio for m in published.modes[2:]] == pytest.approx([1.0, 1.0])
+
+
+def test_figure_labels_are_typeset_and_the_linear_range_is_marked(published):
+    from derivs.linear_report import design_label, plot_responses
+
+    assert design_label("Phi+phi_bar") == "ΔΦ and Δφ̄ feedback"
+    assert design_label("open_loop") == "open loop"
+    assert design_label("placement") == "full-state pole placement"
+    fig = plot_responses(published, ["open_loop"])  # the unstable hover grows past the range
+    assert "leaves the range of a linear model" in fig._suptitle.get_text()
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert legend == ["open loop"]
+    closed = plot_responses(published, list(published.designs))
+    assert "leaves the range" not in closed._suptitle.get_text()

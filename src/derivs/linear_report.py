@@ -24,6 +24,8 @@ from derivs.linear import LinearAnalysis
 from derivs.problem import CONTROLS, STATES
 
 __all__ = [
+    "design_label",
+    "LINEAR_RANGE",
     "STATE_LABELS",
     "CONTROL_LABELS",
     "format_report",
@@ -287,9 +289,34 @@ def figure(**kw) -> Figure:
     return fig
 
 
+#: Where a linear response leaves the range a linear model holds in
+#: (|δu⁺|, |δw⁺| in U, |δq⁺| in 1/t_w, |δθ| in rad): beyond it the figures say so.
+LINEAR_RANGE = {"u": 0.2, "w": 0.2, "q": 0.5, "theta": 0.35}
+
+
+def design_label(name: str) -> str:
+    """A design's or response's name as the figures write it: ``Phi+phi_bar``
+    → "ΔΦ and Δφ̄ feedback", ``placement`` → "full-state pole placement"."""
+    special = {"open_loop": "open loop", "placement": "full-state pole placement",
+               "lqr": "full-state LQR"}
+    if name in special:
+        return special[name]
+    parts = name.split("+")
+    if all(p in CONTROL_LABELS for p in parts):
+        return " and ".join(CONTROL_LABELS[p] for p in parts) + " feedback"
+    return name
+
+
+def _leaves_linear_range(t: np.ndarray, x: np.ndarray) -> float | None:
+    """The first time at which a state leaves :data:`LINEAR_RANGE`, or None."""
+    limits = np.array([LINEAR_RANGE[s] for s in STATES])
+    out = np.nonzero((np.abs(x) > limits).any(axis=1))[0]
+    return float(t[out[0]]) if out.size else None
+
+
 def plot_eigenvalues(analysis: LinearAnalysis) -> Figure:
     """Open-loop eigenvalues and the closed-loop ones of every design."""
-    fig = figure(figsize=(6.4, 4.8), layout="constrained")
+    fig = figure(figsize=(8.4, 4.8), layout="constrained")
     ax = fig.add_subplot()
     ax.axvline(0.0, color="0.6", lw=0.8)
     ax.axhline(0.0, color="0.6", lw=0.8)
@@ -298,11 +325,13 @@ def plot_eigenvalues(analysis: LinearAnalysis) -> Figure:
     markers = "os^vDP*h"
     for i, d in enumerate(analysis.designs.values()):
         z = d.closed_loop_eigenvalues
-        ax.plot(z.real, z.imag, markers[i % len(markers)], mfc="none", ms=7, label=d.name)
+        # designs placing the same poles coincide: growing open markers keep each visible
+        ax.plot(z.real, z.imag, markers[i % len(markers)], mfc="none", ms=6 + 3 * i,
+                mew=1.2, label=design_label(d.name))
     ax.set_xlabel(r"Re $\lambda$ (1/wing beat)")
     ax.set_ylabel(r"Im $\lambda$ (1/wing beat)")
     ax.set_title(f"Eigenvalues: {analysis.name}")
-    ax.legend(fontsize="small")
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0))
     return fig
 
 
@@ -314,20 +343,39 @@ def plot_responses(analysis: LinearAnalysis, names: list[str], controls: bool = 
     fig = figure(figsize=(8.0, 6.0), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True).ravel()
     styles = ("-", "--", "-.", ":")  # designs sharing a control overlap: tell them apart
+    widths = (2.6, 1.8, 1.4, 1.0)
+    leaves = []
     for i, name in enumerate(names):
         r = analysis.responses[name]
         data = r.c if controls else r.x
         for j, ax in enumerate(axes):
-            ax.plot(r.t, data[:, j], styles[i % len(styles)], label=name)
+            ax.plot(r.t, data[:, j], styles[i % len(styles)], lw=widths[i % len(widths)],
+                    label=design_label(name))
+        t_out = _leaves_linear_range(r.t, r.x)
+        if t_out is not None:
+            leaves.append((design_label(name), t_out, float(r.t[-1])))
+    n_hz = analysis.model.wingbeat_frequency_hz
     for ax, k in zip(axes, keys):
         ax.set_ylabel(labels[k] + (" (rad)" if controls else ""))
         ax.axhline(0.0, color="0.6", lw=0.8)
+        for _, t_out, t_end in leaves:
+            ax.axvspan(t_out, t_end, color="0.9", zorder=0)
+    for ax in axes[:2]:
+        top = ax.secondary_xaxis("top", functions=(lambda b: 1e3 * b / n_hz,
+                                                   lambda ms: ms * n_hz / 1e3))
+        top.set_xlabel("t (ms)")
     for ax in axes[2:]:
         ax.set_xlabel("t (wing beats)")
     axes[0].legend(fontsize="small")
     x0 = ", ".join(f"{STATE_LABELS[s]}={v:g}" for s, v in
                    zip(STATES, analysis.settings.disturbance) if v)
-    fig.suptitle(f"{analysis.name}: {'controls' if controls else 'response'} from {x0}")
+    title = f"{analysis.name}: {'controls' if controls else 'response'} from {x0}"
+    if leaves:
+        first = min(leaves, key=lambda x: x[1])
+        title += (f"\nshaded: beyond {first[1]:.0f} wing beats the {first[0]} response leaves "
+                  f"the range of a linear model\n(|δθ| > {LINEAR_RANGE['theta']} rad, "
+                  f"|δu⁺|, |δw⁺| > {LINEAR_RANGE['u']} or |δq⁺| > {LINEAR_RANGE['q']})")
+    fig.suptitle(title)
     return fig
 
 
