@@ -166,7 +166,7 @@ def load_levels(path: str | Path | None = None) -> dict[str, Level]:
         even ``nj``, span cells that do not add up to ``nk − 1`` or normal
         and span-end spacings that cannot fit.
     """
-    path = Path(path) if path is not None else grids_dir() / "levels.toml"
+    path = Path(path) if path is not None else (grids_dir() / "levels.toml").resolve()
     doc, _ = read_toml(path)
     source = str(path)
     for name, raw in doc.items():
