@@ -24,3 +24,13 @@ def hoverfly_case():
     from flapcfd.case import load_case
 
     return load_case(ROOT / "cases" / "hoverfly.toml")
+
+
+@pytest.fixture
+def case_file(tmp_path, repo_root):
+    """The hoverfly case file on level smoke with 8 steps per cycle (for the
+    fake solver of fakes.py), written into the test's folder."""
+    text = (repo_root / "cases" / "hoverfly.toml").read_text()
+    path = tmp_path / "hover.toml"
+    path.write_text(text.replace('level = "coarse"', 'level = "smoke"\nsteps_per_cycle = 8'))
+    return path

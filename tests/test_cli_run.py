@@ -12,14 +12,6 @@ from flapcfd.io.runfile import read_record
 
 
 @pytest.fixture
-def case_file(tmp_path, repo_root):
-    text = (repo_root / "cases" / "hoverfly.toml").read_text()
-    path = tmp_path / "hover.toml"
-    path.write_text(text.replace('level = "coarse"', 'level = "smoke"\nsteps_per_cycle = 8'))
-    return path
-
-
-@pytest.fixture
 def fake(monkeypatch):
     def use(**opts):
         monkeypatch.setattr(flapcfd.solver.run, "make_setup", fake_factory(**opts))

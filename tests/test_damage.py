@@ -146,14 +146,6 @@ def test_files_without_checksums_are_read_unverified(pipeline_file, hoverfly_cas
     assert any("reused unverified" in s for s in lines)
 
 
-@pytest.fixture
-def case_file(tmp_path, repo_root):
-    text = (repo_root / "cases" / "hoverfly.toml").read_text()
-    path = tmp_path / "hover.toml"
-    path.write_text(text.replace('level = "coarse"', 'level = "smoke"\nsteps_per_cycle = 8'))
-    return path
-
-
 def test_restart_from_a_damaged_checkpoint_is_refused(case_file, tmp_path, monkeypatch,
                                                       capsys):
     monkeypatch.setattr(flapcfd.solver.run, "make_setup", fake_factory())

@@ -18,14 +18,6 @@ from flapcfd.io.h5 import check_output
 
 
 @pytest.fixture
-def case_file(tmp_path, repo_root):
-    text = (repo_root / "cases" / "hoverfly.toml").read_text()
-    path = tmp_path / "hover.toml"
-    path.write_text(text.replace('level = "coarse"', 'level = "smoke"\nsteps_per_cycle = 8'))
-    return path
-
-
-@pytest.fixture
 def fake(monkeypatch):
     monkeypatch.setattr(flapcfd.solver.run, "make_setup", fake_factory())
 
