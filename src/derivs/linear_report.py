@@ -239,7 +239,8 @@ def designs_section(analysis: LinearAnalysis) -> str:
     """Gains and closed-loop eigenvalues of every design."""
     if not analysis.designs:
         return "Stabilization: no designs (no control derivatives)."
-    out = ["Stabilization, c = K x; closed loop ẋ = (A + BK) x of the full 4-state system"]
+    out = ["Stabilization, c = +K x (python-control and MATLAB's place/lqr: u = −K x, so "
+           "K there = −K here); closed loop ẋ = (A + BK) x of the full 4-state system"]
     for d in analysis.designs.values():
         used = " + ".join(CONTROL_LABELS[c] for c in d.controls)
         out += ["", f"{d.name} ({d.kind}; {used})"]
