@@ -40,7 +40,7 @@ import numpy as np
 from flapcfd.case import case_from_text
 from tools import markdown
 
-from derivs.problem import CONTROL_NAMES, STABILITY_NAMES, VARIABLES
+from derivs.problem import CONTROL_NAMES, CONTROLS, STABILITY_NAMES, VARIABLES
 from derivs.linear import analyze
 from derivs.resultsfile import (
     load_derivative_set,
@@ -56,8 +56,8 @@ from derivs.resultsfile import (
     read_series,
     StoredFit,
 )
-from derivs.pipeline import _START_TEXT
-from derivs.report import _CONTROL_VARS, _derivative_rows, _md_table, published_set_for
+from derivs.pipeline import START_TEXT
+from derivs.report import derivative_rows, md_table, published_set_for
 
 __all__ = ["PUBLISHED_EQUILIBRIUM_DEG", "pipeline_section", "pipeline_data",
            "pipeline_markdown", "load_summary", "pipeline_elapsed", "main"]
@@ -238,7 +238,7 @@ def pipeline_data(results: str | Path, *, title: str, command: str,
             where[key] = "trim"
         for var, sg in series.items():
             for key, off in zip(sg.keys, sg.offset):
-                shown = f"{math.degrees(off):+g} deg" if var in _CONTROL_VARS else f"{off:+g}"
+                shown = f"{math.degrees(off):+g} deg" if var in CONTROLS else f"{off:+g}"
                 where.setdefault(key, f"series {var} {shown}")
         runs = []
         cycle_walls: list[float] = []
@@ -323,7 +323,7 @@ def pipeline_markdown(data: dict[str, Any]) -> str:
 
     def rows(names: tuple[str, ...], values: dict[str, float]) -> list[list[str]]:
         out = []
-        for n, r in zip(names, _derivative_rows(names, values, fits, pvals)):
+        for n, r in zip(names, derivative_rows(names, values, fits, pvals)):
             name, value, rms, se, p, ratio = r
             row = [name, value, p, ratio, rms, se]
             row += [f"{o[n]:+.4f}" for o in others]
@@ -332,8 +332,8 @@ def pipeline_markdown(data: dict[str, Any]) -> str:
             out.append(row)
         return out
 
-    stab = _md_table(head, rows(STABILITY_NAMES, data["stability"]))
-    ctrl = _md_table(head, rows(CONTROL_NAMES, data["control"] or {}))
+    stab = md_table(head, rows(STABILITY_NAMES, data["stability"]))
+    ctrl = md_table(head, rows(CONTROL_NAMES, data["control"] or {}))
 
     a = data["equilibrium"]
     res = a["residual"]
@@ -364,13 +364,13 @@ def pipeline_markdown(data: dict[str, Any]) -> str:
         f"`{data['case_source']}` with `--aero {data['aero_model']}`"
         + (f" on grid level `{level}` (`[cfd]`: "
            + ", ".join(f"{k} = {v}" for k, v in cfd.items()) + ")" if cfd else "")
-        + f". Trim from {_START_TEXT.get(str(a['start_from']), '?')}, "
+        + f". Trim from {START_TEXT.get(str(a['start_from']), '?')}, "
         f"{a['iterations']} {a['method']} step(s), "
         f"{a['evaluations']} evaluation(s); series of "
         + ", ".join(f"{v} {n}" for v, n in data["series_sizes"])
         + f" points about it, fit order {data['fit_order']}.",
         "### Equilibrium",
-        _md_table(["", "this run", "published", *labels], eq_rows),
+        md_table(["", "this run", "published", *labels], eq_rows),
         f"Residuals X̄⁺ = {res[0]:+.2e}, Z̄⁺ + W⁺ = {res[1]:+.2e}, M̄⁺ = {res[2]:+.2e} "
         f"(tolerance {a['tolerance']:g}, W⁺ = {a['W_plus']:.4f}); "
         + ("converged." if a["converged"] else "**not converged**."),
@@ -388,7 +388,7 @@ def pipeline_markdown(data: dict[str, Any]) -> str:
         "Per wing beat; times in wing beats. 'Published' is the analysis of the published "
         "derivatives (docs/method.md §10: 0.074 ± 0.144i, −0.171, −0.020); each mode is set beside "
         "the nearest published one.",
-        _md_table(["mode", "this run", "kind", *labels, "published", "kind"],
+        md_table(["mode", "this run", "kind", *labels, "published", "kind"],
                   _mode_rows(modes, _modes(data["published"]["modes"]),
                              tuple(_modes(o["modes"]) for o in compare))),
         f"The open-loop hover of this run is {verdict}.",

@@ -42,7 +42,7 @@ from tools import markdown
 
 from derivs.problem import CONTROL_NAMES, EvalPoint, STABILITY_NAMES
 from derivs.aero_qs import QuasiSteadyAero
-from derivs.report import _md_table, _reference_label, published_set_for
+from derivs.report import md_table, reference_label, published_set_for
 from derivs.resultsfile import (
     holds,
     load_derivative_set,
@@ -179,7 +179,7 @@ def comparison_data(qs_path: str | Path, cfd_path: str | Path, *,
     kin = case["kinematics"]
     return {
         "qs_path": str(qs_path), "cfd_path": str(cfd_path), "cfd_name": cfd_path.name,
-        "label": _reference_label(cfd_path), "case_name": case.name,
+        "label": reference_label(cfd_path), "case_name": case.name,
         "cfd_model": cfd["model"], "level": cfd["settings"].get("level"),
         "kinematics_deg": {n + "_deg": kin[n + "_deg"] for _, n in _ANGLES},
         "W_plus": case.ref.W_plus,
@@ -226,7 +226,7 @@ def comparison_markdown(data: dict[str, Any], *, figure: str | Path | None = Non
         f"({run['cycles']} cycles, periodic: {'yes' if run['periodic'] else 'no'}); "
         f"its last cycle against the quasi-steady cycle at the same point "
         f"(difference: quasi-steady − {label}).  Weight W⁺ = {W:.4f}.",
-        _md_table(["", label, "quasi-steady", "difference"], means),
+        md_table(["", label, "quasi-steady", "difference"], means),
     ]
     if figure is not None:
         parts.append(f"![C_V, C_H, C_M: CFD and quasi-steady]({figure_link or figure})")
@@ -235,7 +235,7 @@ def comparison_markdown(data: dict[str, Any], *, figure: str | Path | None = Non
     eq_rows = [[lab, f"{eq_cfd[n]:.3f}", f"{eq_qs[n]:.3f}",
                 f"{kin[n + '_deg']:g}"] for lab, n in _ANGLES]
     parts += ["### Equilibria",
-              _md_table(["", label, "quasi-steady", "case file (published)"], eq_rows)]
+              md_table(["", label, "quasi-steady", "case file (published)"], eq_rows)]
 
     cv, qv = data["derivatives"]["cfd"], data["derivatives"]["qs"]
     pvals = data["published"]
@@ -254,9 +254,9 @@ def comparison_markdown(data: dict[str, Any], *, figure: str | Path | None = Non
     head = ["derivative", label, "quasi-steady", "published", "ratio"]
     parts += ["### Derivatives (each model at its own equilibrium)",
               f"Ratio: quasi-steady / {label}.",
-              "Stability derivatives (non-dimensional):", _md_table(head, rows(STABILITY_NAMES))]
+              "Stability derivatives (non-dimensional):", md_table(head, rows(STABILITY_NAMES))]
     if cv["control"] is not None and qv["control"] is not None:
-        parts += ["Control derivatives (per rad):", _md_table(head, rows(CONTROL_NAMES))]
+        parts += ["Control derivatives (per rad):", md_table(head, rows(CONTROL_NAMES))]
 
     def eig(lams):
         return ", ".join(f"{z.real:+.4f}" + (f" {z.imag:+.4f}i" if z.imag else "")

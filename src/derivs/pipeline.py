@@ -342,7 +342,9 @@ def trim_start(store: RunStore, requested: EvalPoint, request: dict[str, Any], r
     return (requested, rule) if best is None else (best, "stored")
 
 
-_START_TEXT = {"case": "the case's kinematics", "quasi-steady": "the quasi-steady equilibrium",
+#: How the log and the pages name where a trim started (``equilibrium`` attribute
+#: ``start_from``).
+START_TEXT = {"case": "the case's kinematics", "quasi-steady": "the quasi-steady equilibrium",
                "stored": "the best stored run of the file's earlier trim"}
 
 
@@ -417,7 +419,7 @@ def _run(dcase: DerivsCase, model: AeroModel, out: Path,
                 "checksums were recorded): reused unverified")
         evaluate = Evaluator(store, executor, progress)
         start, start_from = trim_start(store, requested, request, dcase.trim.start, ref.W_plus)
-        log(f"[derivs] trim starts from {_START_TEXT[start_from]}: {start.describe()}")
+        log(f"[derivs] trim starts from {START_TEXT[start_from]}: {start.describe()}")
         eq = trim(evaluate, start, ref.W_plus, dcase.trim, log=lambda s: log(f"[derivs] {s}"),
                   start_from=start_from, requested=requested)
         progress.trim_done()

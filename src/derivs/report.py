@@ -20,7 +20,7 @@ from flapcfd.case import case_from_text, load_case
 from flapcfd.config import ConfigError
 
 from derivs import linear_report
-from derivs.problem import CONTROL_NAMES, STABILITY_NAMES, VARIABLES, VARIABLE_INFO
+from derivs.problem import CONTROL_NAMES, CONTROLS, STABILITY_NAMES, VARIABLE_INFO, VARIABLES
 from derivs.derivset import DerivativeSet
 from derivs.linear import LinearAnalysis, analyze
 from derivs.resultsfile import (
@@ -40,13 +40,14 @@ from derivs.resultsfile import (
     read_series,
 )
 
-__all__ = ["write_report", "default_report_dir", "published_set_for"]
+__all__ = ["write_report", "default_report_dir", "published_set_for", "md_table",
+           "derivative_rows", "reference_label"]
 
 _FORCE_LABELS = {"X": r"$X^+$", "Z": r"$Z^+$", "M": r"$M^+$"}
-_CONTROL_VARS = ("Phi", "alpha1", "phi_bar", "alpha2")
 
 
-def _md_table(header: list[str], rows: list[list[str]]) -> str:
+def md_table(header: list[str], rows: list[list[str]]) -> str:
+    """A Markdown table of ``rows`` (lists of cell texts) under ``header``."""
     out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     out += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(out)
@@ -113,8 +114,8 @@ def plot_series(variables: list[str], series: dict[str, dict[str, np.ndarray]],
     axes = fig.subplots(len(variables), 3, squeeze=False)
     for row, var in zip(axes, variables):
         label, unit = VARIABLE_INFO[var]
-        scale = 180.0 / math.pi if var in _CONTROL_VARS else 1.0
-        xunit = "deg" if var in _CONTROL_VARS else unit
+        scale = 180.0 / math.pi if var in CONTROLS else 1.0
+        xunit = "deg" if var in CONTROLS else unit
         offsets = series[var]["offset"]
         xs = np.linspace(offsets.min(), offsets.max(), 101)
         i0 = int(np.argmin(np.abs(offsets)))
@@ -139,9 +140,11 @@ def _ratio(value: float, published: float) -> str:
     return "—" if published == 0.0 else f"{value / published:.3f}"
 
 
-def _derivative_rows(names: tuple[str, ...], values: dict[str, float],
+def derivative_rows(names: tuple[str, ...], values: dict[str, float],
                      fits: dict[str, StoredFit],
                      published: dict[str, float] | None) -> list[list[str]]:
+    """Table rows (name, value, fit RMS, standard error, published, ratio) of
+    the derivatives ``names``."""
     rows = []
     for n in names:
         se = fits[n].stderr
@@ -173,18 +176,18 @@ def _equilibrium_section(eq: StoredEquilibrium, case_kin: dict, fig_name: str | 
               if fig_name else [])
     return "\n\n".join([
         "## Equilibrium",
-        _md_table(["", "this run", "case file", f"start of the trim ({start_from})"], rows),
+        md_table(["", "this run", "case file", f"start of the trim ({start_from})"], rows),
         f"Residuals X̄⁺ = {res[0]:+.2e}, Z̄⁺ + W⁺ = {res[1]:+.2e}, M̄⁺ = {res[2]:+.2e} "
         f"(tolerance {tol:g}, W⁺ = {eq.W_plus:.4f}); {state} after "
         f"{eq.iterations} {eq.method} step(s), {len(hist)} evaluation(s).",
         "Trim history:",
-        _md_table(["iteration", "role", "αd (deg)", "αu (deg)", "φ̄ (deg)", "X̄⁺", "Z̄⁺ + W⁺",
+        md_table(["iteration", "role", "αd (deg)", "αu (deg)", "φ̄ (deg)", "X̄⁺", "Z̄⁺ + W⁺",
                    "M̄⁺"], hist),
         *figure,
     ])
 
 
-def _reference_label(published: str | Path | None) -> str:
+def reference_label(published: str | Path | None) -> str:
     """How the tables name the set compared with: "published" for a
     derivative-set file, the aerodynamic model's name (e.g. "cfd (level
     smoke)") for another results file."""
@@ -202,14 +205,14 @@ def _eigen_section(analysis: LinearAnalysis, published: LinearAnalysis | None,
     lam = analysis.eigenvalues
     if published is None:
         rows = [[f"{z.real:+.4f} {z.imag:+.4f}i"] for z in lam]
-        return _md_table(["eigenvalue (1/wing beat)"], rows)
+        return md_table(["eigenvalue (1/wing beat)"], rows)
     ref = list(published.eigenvalues)
     rows = []
     for z in lam:  # pair each eigenvalue with the nearest published one
         j = int(np.argmin([abs(z - p) for p in ref]))
         p = ref.pop(j)
         rows.append([f"{z.real:+.4f} {z.imag:+.4f}i", f"{p.real:+.4f} {p.imag:+.4f}i"])
-    return _md_table(["this run (1/wing beat)", f"from the {label} derivatives"], rows)
+    return md_table(["this run (1/wing beat)", f"from the {label} derivatives"], rows)
 
 
 # ---------------------------------------------------------------------------
@@ -249,7 +252,7 @@ def write_report(results: str | Path, out: str | Path | None = None,
         if published is None and case_source:
             published = published_set_for(case_source, case.name)
         pub: DerivativeSet | None = load_derivative_set(published) if published else None
-        ref_label = _reference_label(published)
+        ref_label = reference_label(published)
         folder.mkdir(parents=True, exist_ok=True)
         dset = read_derivatives(f, source=f"{results}:derivatives")
         analysis = read_linear(f)
@@ -289,7 +292,7 @@ def write_report(results: str | Path, out: str | Path | None = None,
                        for n in (*STABILITY_NAMES, *CONTROL_NAMES)
                        if fits[n].series == var}
         label, unit = VARIABLE_INFO[var]
-        scale, shown = (180.0 / math.pi, "deg") if var in _CONTROL_VARS else (1.0, unit)
+        scale, shown = (180.0 / math.pi, "deg") if var in CONTROLS else (1.0, unit)
         parts.append(f"{label} ({shown}) at " + ", ".join(
             f"{v * scale:+g}" for v in data[var]["offset"]) + ".")
     if figures:
@@ -314,10 +317,10 @@ def write_report(results: str | Path, out: str | Path | None = None,
     if pvals is not None:
         head += [ref_label, "ratio"]
     parts.append("Stability derivatives (non-dimensional):\n\n"
-                 + _md_table(head, _derivative_rows(STABILITY_NAMES, dset.stability, fits,
+                 + md_table(head, derivative_rows(STABILITY_NAMES, dset.stability, fits,
                                                     pvals)))
     parts.append("Control derivatives (per rad):\n\n"
-                 + _md_table(head, _derivative_rows(CONTROL_NAMES, dset.control or {}, fits,
+                 + md_table(head, derivative_rows(CONTROL_NAMES, dset.control or {}, fits,
                                                     pvals)))
 
     pub_analysis = analyze(pub, analysis.settings) if pub is not None else None
