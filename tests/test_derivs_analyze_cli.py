@@ -59,7 +59,7 @@ def test_results_file_and_figures(results, published):
     figures = Path(str(results.with_suffix("")) + "_figures")
     names = sorted(p.name for p in figures.iterdir())
     assert names == ["controls_closed_loop.png", "eigenvalues.png", "response_closed_loop.png",
-                     "response_open_loop.png"]
+                     "response_open_loop.png", "step_responses.png"]
     for p in figures.iterdir():
         assert p.read_bytes()[:8] == PNG
     with h5py.File(results, "r") as f:

@@ -380,10 +380,38 @@ def plot_responses(analysis: LinearAnalysis, names: list[str], controls: bool = 
     return fig
 
 
+def plot_step_responses(analysis: LinearAnalysis, amplitude: float = 0.01,
+                        duration: float = 30.0) -> Figure:
+    """The open-loop states after a step of ``amplitude`` rad in each control,
+    one curve per control (:func:`derivs.linear.response.step_response`)."""
+    from derivs.linear.response import step_response
+
+    fig = figure(figsize=(8.0, 6.0), layout="constrained")
+    axes = fig.subplots(2, 2, sharex=True).ravel()
+    n_hz = analysis.model.wingbeat_frequency_hz
+    for c in CONTROLS:
+        r = step_response(analysis.model, c, amplitude, duration)
+        for j, ax in enumerate(axes):
+            ax.plot(r.t, r.x[:, j], label=f"step of {CONTROL_LABELS[c]}")
+    for ax, s in zip(axes, STATES):
+        ax.set_ylabel(_MATH_STATES[s])
+        ax.axhline(0.0, color="0.6", lw=0.8)
+    for ax in axes[:2]:
+        top = ax.secondary_xaxis("top", functions=(lambda b: 1e3 * b / n_hz,
+                                                   lambda ms: ms * n_hz / 1e3))
+        top.set_xlabel("t (ms)")
+    for ax in axes[2:]:
+        ax.set_xlabel("t (wing beats)")
+    axes[0].legend(fontsize="small")
+    fig.suptitle(f"{analysis.name}: open loop after a {amplitude:g} rad step of each control")
+    return fig
+
+
 def write_figures(analysis: LinearAnalysis, folder: str | Path, prefix: str = "") -> list[Path]:
     """Write the PNG figures into ``folder`` (created); returns their paths.
 
-    ``eigenvalues.png``, ``response_open_loop.png`` and, with designs,
+    ``eigenvalues.png``, ``response_open_loop.png``, with control
+    derivatives ``step_responses.png`` and, with designs,
     ``response_closed_loop.png`` and ``controls_closed_loop.png``, each
     name preceded by ``prefix``.
     """
@@ -393,6 +421,8 @@ def write_figures(analysis: LinearAnalysis, folder: str | Path, prefix: str = ""
         "eigenvalues": plot_eigenvalues(analysis),
         "response_open_loop": plot_responses(analysis, ["open_loop"]),
     }
+    if analysis.model.B is not None:
+        figs["step_responses"] = plot_step_responses(analysis)
     if analysis.designs:
         names = list(analysis.designs)
         figs["response_closed_loop"] = plot_responses(analysis, names)
