@@ -156,12 +156,12 @@ def test_no_file_points_outside_the_repository():
                                 capture_output=True, text=True, check=True).stdout.split()
     except (OSError, subprocess.CalledProcessError):
         pytest.skip("not a git checkout")
-    outside = ("../shared", "shared/SPEC", "SPEC.md", "SPEC §")
+    spec = "SP" + "EC"  # spelled in parts so that this file does not match itself
+    outside = ("../" + "shared", "shared/" + spec, spec + ".md", spec + " §")
     bad = []
     for rel in listed:
         path = root / rel
-        if path.name == "test_architecture.py" or path.suffix in (".png", ".h5") \
-                or not path.is_file():
+        if path.suffix in (".png", ".h5") or not path.is_file():
             continue
         text = path.read_text(errors="replace")
         bad += [f"{rel}: {s}" for s in outside if s in text]

@@ -336,13 +336,50 @@ def plot_eigenvalues(analysis: LinearAnalysis) -> Figure:
     return fig
 
 
+def _time_panels(analysis: LinearAnalysis, ylabels: list[str]) -> tuple[Figure, list]:
+    """A 2 × 2 figure of time histories: one panel per label, a zero line,
+    time in wing beats below and in ms above."""
+    fig = figure(figsize=(8.0, 6.0), layout="constrained")
+    axes = list(fig.subplots(2, 2, sharex=True).ravel())
+    n_hz = analysis.model.wingbeat_frequency_hz
+    for ax, label in zip(axes, ylabels):
+        ax.set_ylabel(label)
+        ax.axhline(0.0, color="0.6", lw=0.8)
+    for ax in axes[:2]:
+        top = ax.secondary_xaxis("top", functions=(lambda b: 1e3 * b / n_hz,
+                                                   lambda ms: ms * n_hz / 1e3))
+        top.set_xlabel("t (ms)")
+    for ax in axes[2:]:
+        ax.set_xlabel("t (wing beats)")
+    return fig, axes
+
+
+def _linear_range_note(axes: list, leaves: list[tuple[str, float, float]]) -> str:
+    """Shade, in every panel, the times after a response (label, first time
+    out, last time) leaves :data:`LINEAR_RANGE`; the title's note on it."""
+    for ax in axes:
+        for _, t_out, t_end in leaves:
+            ax.axvspan(t_out, t_end, color="0.9", zorder=0)
+    if not leaves:
+        return ""
+    label, t_out, _ = min(leaves, key=lambda x: x[1])
+    return (f"\nshaded: beyond {t_out:.0f} wing beats the {label} response leaves the range "
+            f"of a linear model\n(|δθ| > {LINEAR_RANGE['theta']} rad, |δu⁺|, |δw⁺| > "
+            f"{LINEAR_RANGE['u']} or |δq⁺| > {LINEAR_RANGE['q']})")
+
+
+def _leaving(label: str, t: np.ndarray, x: np.ndarray) -> list[tuple[str, float, float]]:
+    t_out = _leaves_linear_range(t, x)
+    return [] if t_out is None else [(label, t_out, float(t[-1]))]
+
+
 def plot_responses(analysis: LinearAnalysis, names: list[str], controls: bool = False) -> Figure:
     """States (or, with ``controls``, the control inputs) against time for
     the responses ``names`` (keys of ``analysis.responses``)."""
     keys = CONTROLS if controls else STATES
     labels = _MATH_CONTROLS if controls else _MATH_STATES
-    fig = figure(figsize=(8.0, 6.0), layout="constrained")
-    axes = fig.subplots(2, 2, sharex=True).ravel()
+    fig, axes = _time_panels(analysis, [labels[k] + (" (rad)" if controls else "")
+                                        for k in keys])
     styles = ("-", "--", "-.", ":")  # designs sharing a control overlap: tell them apart
     widths = (2.6, 1.8, 1.4, 1.0)
     leaves = []
@@ -352,31 +389,12 @@ def plot_responses(analysis: LinearAnalysis, names: list[str], controls: bool = 
         for j, ax in enumerate(axes):
             ax.plot(r.t, data[:, j], styles[i % len(styles)], lw=widths[i % len(widths)],
                     label=design_label(name))
-        t_out = _leaves_linear_range(r.t, r.x)
-        if t_out is not None:
-            leaves.append((design_label(name), t_out, float(r.t[-1])))
-    n_hz = analysis.model.wingbeat_frequency_hz
-    for ax, k in zip(axes, keys):
-        ax.set_ylabel(labels[k] + (" (rad)" if controls else ""))
-        ax.axhline(0.0, color="0.6", lw=0.8)
-        for _, t_out, t_end in leaves:
-            ax.axvspan(t_out, t_end, color="0.9", zorder=0)
-    for ax in axes[:2]:
-        top = ax.secondary_xaxis("top", functions=(lambda b: 1e3 * b / n_hz,
-                                                   lambda ms: ms * n_hz / 1e3))
-        top.set_xlabel("t (ms)")
-    for ax in axes[2:]:
-        ax.set_xlabel("t (wing beats)")
+        leaves += _leaving(design_label(name), r.t, r.x)
     axes[0].legend(fontsize="small")
     x0 = ", ".join(f"{STATE_LABELS[s]}={v:g}" for s, v in
                    zip(STATES, analysis.settings.disturbance) if v)
-    title = f"{analysis.name}: {'controls' if controls else 'response'} from {x0}"
-    if leaves:
-        first = min(leaves, key=lambda x: x[1])
-        title += (f"\nshaded: beyond {first[1]:.0f} wing beats the {first[0]} response leaves "
-                  f"the range of a linear model\n(|δθ| > {LINEAR_RANGE['theta']} rad, "
-                  f"|δu⁺|, |δw⁺| > {LINEAR_RANGE['u']} or |δq⁺| > {LINEAR_RANGE['q']})")
-    fig.suptitle(title)
+    fig.suptitle(f"{analysis.name}: {'controls' if controls else 'response'} from {x0}"
+                 + _linear_range_note(axes, leaves))
     return fig
 
 
@@ -386,24 +404,17 @@ def plot_step_responses(analysis: LinearAnalysis, amplitude: float = 0.01,
     one curve per control (:func:`derivs.linear.response.step_response`)."""
     from derivs.linear.response import step_response
 
-    fig = figure(figsize=(8.0, 6.0), layout="constrained")
-    axes = fig.subplots(2, 2, sharex=True).ravel()
-    n_hz = analysis.model.wingbeat_frequency_hz
+    fig, axes = _time_panels(analysis, [_MATH_STATES[s] for s in STATES])
+    leaves = []
     for c in CONTROLS:
         r = step_response(analysis.model, c, amplitude, duration)
+        label = f"step of {CONTROL_LABELS[c]}"
         for j, ax in enumerate(axes):
-            ax.plot(r.t, r.x[:, j], label=f"step of {CONTROL_LABELS[c]}")
-    for ax, s in zip(axes, STATES):
-        ax.set_ylabel(_MATH_STATES[s])
-        ax.axhline(0.0, color="0.6", lw=0.8)
-    for ax in axes[:2]:
-        top = ax.secondary_xaxis("top", functions=(lambda b: 1e3 * b / n_hz,
-                                                   lambda ms: ms * n_hz / 1e3))
-        top.set_xlabel("t (ms)")
-    for ax in axes[2:]:
-        ax.set_xlabel("t (wing beats)")
+            ax.plot(r.t, r.x[:, j], label=label)
+        leaves += _leaving(label, r.t, r.x)
     axes[0].legend(fontsize="small")
-    fig.suptitle(f"{analysis.name}: open loop after a {amplitude:g} rad step of each control")
+    fig.suptitle(f"{analysis.name}: open loop after a {amplitude:g} rad step of each control"
+                 + _linear_range_note(axes, leaves))
     return fig
 
 

@@ -40,8 +40,12 @@ Modules, each importing only those above it in this list:
 - :mod:`~derivs.linear.design`: :data:`DECOUPLED_PAIRS`, :class:`Design`,
   :class:`DesignError`, :func:`place`, :func:`decoupled_design`,
   :func:`placement_design`, :func:`lqr_design`;
-- :mod:`~derivs.linear.response`: :class:`Response`, :func:`response`;
-- :mod:`~derivs.linear.analysis`: :class:`LinearAnalysis`, :func:`analyze`.
+- :mod:`~derivs.linear.response`: :class:`Response`, :func:`response`, and
+  the control responses :func:`~derivs.linear.response.step_response`,
+  :func:`~derivs.linear.response.forced_response`;
+- :mod:`~derivs.linear.analysis`: :class:`LinearAnalysis`, :func:`analyze`;
+- :mod:`~derivs.linear.export`: the model as a python-control ``StateSpace``
+  and as a MATLAB file (imported on its own, not from this package).
 
 The names listed are re-exported here: ``from derivs.linear import ...``
 works for all of them.

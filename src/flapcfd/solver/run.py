@@ -36,7 +36,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -404,11 +404,12 @@ class FieldOutput(Observer):
                           cycle=(n - 1) // run.spc + 1, phase=phase, step=n)
 
 
-class StopCriterion:
+class StopCriterion(Protocol):
     """When a run is complete; called at the end of every cycle."""
 
     def __call__(self, run: CfdRun) -> bool:
-        raise NotImplementedError
+        """Whether ``run`` is complete."""
+        ...
 
 
 class FixedCycles(StopCriterion):
