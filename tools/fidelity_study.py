@@ -1,0 +1,192 @@
+"""The long CFD studies behind the fidelity work (docs/validation.md): a
+queue of runs worked through one after another, resumable.
+
+    python -m tools.fidelity_study run [--only NAME,...] [--list]
+    python -m tools.fidelity_study table
+
+``run`` works through :data:`JOBS` in order, each in its own process: a
+*hover* job is one ``flapcfd run`` of a case variant at the published
+equilibrium angles for a fixed number of wing beats (so every beat's mean
+is kept), a *pipeline* job one ``derivs run --aero cfd`` of a variant.  A
+finished job is skipped, an unfinished one resumed from its checkpoint or
+run store, so the same command continues after an interruption or in the
+next session.  Everything is written under ``--workdir`` (default
+``results/studies``): the variant case files (``cases/``, each extending a
+case file of this repository by the keys of its job), the run files
+(``hover/``), the results files (``pipelines/``) and one log per job.
+
+``table`` prints, for every hover run found, the cycle means of C_V, C_H,
+C_M of its last beat and their change over the last beat: the numbers the
+docs quote, with this command.
+
+Start it in the background at low priority and go on working::
+
+    nice -n 19 .venv/bin/python -m tools.fidelity_study run > results/studies.log 2>&1 &
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+
+
+@dataclass(frozen=True)
+class Job:
+    """One study run: ``kind`` "hover" or "pipeline", the base case file
+    (relative to the repository), the grid level, the keys that differ from
+    the base (table -> key -> value) and, for hover, the beats to run."""
+
+    name: str
+    kind: str
+    base: str
+    level: str
+    keys: dict[str, dict[str, Any]] = field(default_factory=dict)
+    cycles: int = 10
+
+
+def _axis(a: float) -> dict[str, dict[str, Any]]:
+    return {"wing": {"pitch_axis": a}}
+
+
+#: The queue, in the order it is worked through: the pitch-axis hover on
+#: coarse, the time-step and grid series at the published angles, then the
+#: three-point pipeline per pitch axis on coarse.
+JOBS: tuple[Job, ...] = (
+    *(Job(f"hover-coarse-axis{a}", "hover", "cases/hoverfly.toml", "coarse", _axis(a))
+      for a in (0.2, 0.3, 0.4, 0.5)),
+    *(Job(f"hover-smoke-spc{n}", "hover", "cases/hoverfly.toml", "smoke",
+          {"cfd": {"steps_per_cycle": n}}) for n in (48, 96, 192)),
+    Job("hover-coarse-spc192", "hover", "cases/hoverfly.toml", "coarse",
+        {"cfd": {"steps_per_cycle": 192}}),
+    Job("hover-medium-spc96", "hover", "cases/hoverfly.toml", "medium",
+        {"cfd": {"steps_per_cycle": 96}}),
+    *(Job(f"pipeline3-coarse-axis{a}", "pipeline", "cases/hoverfly-3point.toml", "coarse",
+          _axis(a)) for a in (0.4, 0.2, 0.3, 0.5)),
+)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    return repr(v)
+
+
+def case_file(job: Job, workdir: Path) -> Path:
+    """Write (or rewrite) the job's case file: the base extended by its keys."""
+    path = workdir / "cases" / f"{job.name}.toml"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    keys = {t: dict(v) for t, v in job.keys.items()}
+    case = keys.setdefault("case", {})
+    case.update(name=job.name, extends=str(REPO / job.base))
+    lines = [f"# {job.name}: written by python -m tools.fidelity_study"]
+    for table in ["case", *sorted(t for t in keys if t != "case")]:
+        lines.append(f"\n[{table}]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in keys[table].items()]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _done_marker(job: Job, workdir: Path) -> Path:
+    return workdir / "done" / job.name
+
+
+def command(job: Job, workdir: Path) -> list[str]:
+    """The command that runs (or resumes) the job."""
+    case = str(case_file(job, workdir))
+    if job.kind == "hover":
+        out = workdir / "hover" / f"{job.name}.h5"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        cmd = [str(BIN / "flapcfd"), "run", case, "--level", job.level,
+               "--cycles", str(job.cycles), "--progress-every", "24"]
+        return cmd + (["--restart", str(out)] if out.exists() else ["--out", str(out)])
+    out = workdir / "pipelines" / f"{job.name}.h5"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return [str(BIN / "mpiexec"), "-n", "2", str(BIN / "derivs"), "run", case, "--aero", "cfd",
+            "--level", job.level, "--out", str(out)]
+
+
+def run(jobs: list[Job], workdir: Path) -> int:
+    """Work through ``jobs``; returns the number that failed."""
+    failed = 0
+    for job in jobs:
+        marker = _done_marker(job, workdir)
+        if marker.exists():
+            print(f"{job.name}: done (delete {marker} to run it again)", flush=True)
+            continue
+        cmd = command(job, workdir)
+        log = workdir / "logs" / f"{job.name}.log"
+        log.parent.mkdir(parents=True, exist_ok=True)
+        print(f"{job.name}: {' '.join(cmd)} (log {log})", flush=True)
+        with open(log, "a") as fh:
+            rc = subprocess.call(cmd, stdout=fh, stderr=subprocess.STDOUT, cwd=REPO)
+        if rc == 0:
+            marker.parent.mkdir(parents=True, exist_ok=True)
+            marker.write_text("done\n")
+            print(f"{job.name}: finished", flush=True)
+        else:
+            failed += 1
+            print(f"{job.name}: exit status {rc}, see {log}", flush=True)
+            if rc == 130:
+                break
+    return failed
+
+
+def table(workdir: Path) -> None:
+    """Print the hover runs' last-beat means and their last change."""
+    from flapcfd.io.runfile import read_record
+    from flapcfd.results import cycle_means
+
+    print(f"{'run':28s} {'beats':>5s} {'C_V':>9s} {'C_H':>9s} {'C_M':>9s} {'change':>9s}")
+    for job in JOBS:
+        path = workdir / "hover" / f"{job.name}.h5"
+        if job.kind != "hover" or not path.exists():
+            continue
+        rec = read_record(path)
+        means = [cycle_means(rec.history[k], rec.steps_per_cycle) for k in ("CV", "CH", "CM")]
+        n = len(means[0])
+        if n == 0:
+            continue
+        last = [m[-1] for m in means]
+        change = max(abs(m[-1] - m[-2]) for m in means) if n > 1 else float("nan")
+        print(f"{job.name:28s} {n:5d} {last[0]:9.4f} {last[1]:+9.4f} {last[2]:+9.4f} "
+              f"{change:9.2e}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m tools.fidelity_study", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("action", choices=("run", "table"))
+    ap.add_argument("--workdir", type=Path, default=REPO / "results" / "studies")
+    ap.add_argument("--only", default="", help="comma-separated job names")
+    ap.add_argument("--list", action="store_true", help="list the jobs and exit")
+    args = ap.parse_args(argv)
+    jobs = list(JOBS)
+    if args.only:
+        wanted = set(args.only.split(","))
+        unknown = wanted - {j.name for j in jobs}
+        if unknown:
+            ap.error(f"unknown job(s): {', '.join(sorted(unknown))}")
+        jobs = [j for j in jobs if j.name in wanted]
+    if args.list:
+        for j in jobs:
+            print(f"{j.name:28s} {j.kind:8s} {j.level:7s} {j.base} {j.keys}")
+        return 0
+    if args.action == "table":
+        table(args.workdir)
+        return 0
+    os.environ.setdefault("NUMBA_CACHE_DIR", str(REPO / ".numba_cache"))
+    return 1 if run(jobs, args.workdir) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
