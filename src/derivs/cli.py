@@ -6,6 +6,8 @@ insect and their linear flight-dynamics analysis.
     derivs run CASE [--level L] [--aero cfd|quasi-steady|...] [--out results.h5] [--json]
                [--quiet] [--force]
     derivs report results.h5 [--out DIR] [--published FILE] [--no-figures]
+    derivs simulate CASE [--aero quasi-steady|cfd|analytic] [--from RESULTS] --beats N
+               [--initial u=0.005,...] [--control DESIGN|none] [--out SIM.h5] [--json]
 
 Inputs, options and output paths are checked before anything is computed or
 written.  An output path holding a file of another kind (not HDF5, or HDF5
@@ -213,6 +215,100 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _initial(text: str) -> dict[str, float]:
+    """``u=0.005,q=-0.01`` -> {"u": 0.005, "q": -0.01} (theta in rad)."""
+    from derivs.problem import STATES
+
+    out: dict[str, float] = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        name, eq, value = part.partition("=")
+        name = name.strip().removeprefix("delta_").removesuffix("_plus")
+        if not eq or name not in STATES:
+            raise ConfigError(f"--initial {text}: {part!r} is not STATE=VALUE with STATE one of "
+                              + ", ".join(STATES))
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise ConfigError(f"--initial {text}: {value!r} is not a number") from None
+    return out
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    import json
+
+    from derivs.aero import EvaluationFailed
+    from derivs.case import load_derivs_case
+    from derivs.flight.figures import write_flight_figures
+    from derivs.flight.simfile import load_source, run_simulation
+    from derivs.flight.simulate import FlightSettings
+    from derivs.pipeline import log_stderr
+
+    dcase = load_derivs_case(args.case)
+    log = (lambda line: None) if (args.quiet or args.json) else log_stderr
+    try:
+        settings = FlightSettings(
+            beats=args.beats, initial=_initial(args.initial), hold_beats=args.hold,
+            steps_per_beat=args.steps_per_beat, blend=args.blend, fit_skip=args.fit_skip)
+    except ValueError as exc:
+        raise ConfigError(f"derivs simulate: {exc}") from None
+    source = load_source(dcase, args.source, args.aero, log)
+    try:
+        result = run_simulation(dcase, args.aero, settings, source=source, control=args.control,
+                                control_limit_deg=args.limit, level=args.level, out=args.out,
+                                force=args.force, threads=args.threads, progress=log)
+    except EvaluationFailed as exc:
+        print(f"derivs: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt as exc:
+        print(f"derivs simulate: {exc or 'interrupted'}", file=sys.stderr)
+        return 130
+    if args.figures is not None:
+        folder = Path(args.figures) if args.figures else (
+            Path(args.out).with_suffix("") if args.out else Path(f"{dcase.name}-flight"))
+        if not args.figures:
+            folder = folder.with_name(folder.name + "_figures")
+        ref = dcase.case.ref
+        for path in write_flight_figures(result, folder, ref.n, 1e3 * ref.U * ref.t_w):
+            log(f"wrote {path}")
+    if args.json:
+        print(json.dumps(result.summary(), allow_nan=False, default=_json_number))
+        return 0
+    print(_flight_text(result))
+    return 0
+
+
+def _json_number(v: object) -> object:
+    return None if v is None else float(v)  # numpy scalars
+
+
+def _flight_text(r) -> str:
+    import math
+
+    s = r.settings
+    lines = [f"free flight, {r.aero}, {s.beats} wing beats after the release"
+             + (f" ({s.hold_beats} held)" if s.hold_beats else "")
+             + f", {s.steps_per_beat} steps per beat, {r.wall_s:.1f} s"]
+    y = r.beat_start[-1]
+    lines.append("state at the end (less the hover oscillation): " + ", ".join(
+        f"{k} {v:+.5f}" for k, v in zip(("u+", "w+", "q+", "theta"), y)))
+    if r.fit is not None:
+        per = f", period {r.fit.period:.2f} wing beats" if r.fit.period else ""
+        lines.append(f"fitted: growth rate {r.fit.growth_rate:+.4f} per wing beat{per}")
+    for key, label in (("open_loop", "linear model, open loop"),
+                       ("design", "design, continuous feedback"),
+                       ("sampled", "design, updated once per beat")):
+        if key in r.eigenvalues:
+            ev = r.eigenvalues[key]
+            lines.append(f"{label}: " + ", ".join(
+                f"{z.real:+.4f}{z.imag:+.4f}i" if abs(z.imag) > 1e-12 else f"{z.real:+.4f}"
+                for z in ev))
+    wb = r.within_beat
+    lines.append("within-beat oscillation (peak to peak): " + ", ".join(
+        f"{k} {wb[k]:.2e}" for k in ("u", "w", "q")) + f", theta {math.degrees(wb['theta']):.3f} deg")
+    lines += [f"note: {n}" for n in r.notes]
+    return "\n".join(lines)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``derivs`` argument parser, with the ``analyze``, ``run`` and
     ``report`` subcommands (``--aero`` choices from :data:`derivs.aero.AERO_MODELS`)."""
@@ -224,8 +320,8 @@ def build_parser() -> argparse.ArgumentParser:
         description=wrapped("Stability and control derivatives of a hovering insect and its "
                             "linear flight dynamics: the whole pipeline from a case file "
                             "(derivs run: trim, series, fits, derivatives, analysis), the "
-                            "analysis of a derivative set (derivs analyze) and a report of a "
-                            "results file (derivs report)."),
+                            "analysis of a derivative set (derivs analyze), a report of a "
+                            "results file (derivs report) and free flight (derivs simulate)."),
         epilog="examples:\n"
         "  derivs run cases/hoverfly.toml --aero quasi-steady        # seconds\n"
         "  mpiexec -n 2 derivs run cases/hoverfly.toml --aero cfd --level smoke  # minutes\n"
@@ -303,6 +399,66 @@ def build_parser() -> argparse.ArgumentParser:
                                          "<case folder>/<case>-published-derivatives.toml)")
     rep.add_argument("--no-figures", action="store_true", help="tables only, no PNG figures")
     rep.set_defaults(func=_cmd_report)
+
+    sim = sub.add_parser(
+        "simulate", formatter_class=raw,
+        help="fly the insect: body equations of motion coupled with the aerodynamics",
+        description=wrapped("Free flight in the longitudinal plane: the body's nonlinear "
+                            "equations of motion coupled at every time step with the wings' "
+                            "loads (the quasi-steady model, the CFD or the analytic stand-in), "
+                            "released from the trimmed equilibrium with a disturbance, open "
+                            "loop or with the state feedback of a design of derivs analyze "
+                            "(controls updated once per wing beat).  Prints the fitted growth "
+                            "rate and period beside the linear model's eigenvalues; the file "
+                            "holds the histories, the linear prediction and a checkpoint per "
+                            "beat (run the same command again to continue or extend it)."),
+        epilog="examples:\n"
+        "  derivs simulate cases/hoverfly.toml --aero quasi-steady --beats 40 --initial u=0.005\n"
+        "  derivs simulate cases/hoverfly.toml --aero quasi-steady --beats 30 --initial u=0.005 "
+        "--control Phi+phi_bar --figures\n"
+        "  derivs simulate cases/hoverfly.toml --aero cfd --from results/hoverfly-cfd-smoke.h5 "
+        "--beats 40 --initial u=0.005 --out flight.h5\n"
+        "designs: Phi+phi_bar (the study's), alpha1+phi_bar, Phi+alpha2, alpha1+alpha2, "
+        "placement, lqr; docs: docs/free-flight.md")
+    sim.add_argument("case", help="case file (TOML)")
+    sim.add_argument("--aero", default="quasi-steady", choices=["quasi-steady", "cfd", "analytic"],
+                     help="aerodynamic model (default quasi-steady: seconds; cfd: the level's "
+                     "cost per beat)")
+    sim.add_argument("--from", dest="source", metavar="RESULTS",
+                     help="results file of derivs run (equilibrium, derivatives, designs; for "
+                     "cfd also the equilibrium's periodic flow from its run store), or a "
+                     "derivative set for --aero analytic; default: the case's quasi-steady "
+                     "pipeline, run now")
+    sim.add_argument("--level", help="CFD grid level (default: the results file's)")
+    sim.add_argument("--beats", type=int, required=True, help="wing beats after the release")
+    sim.add_argument("--initial", default="", metavar="STATE=VALUE,...",
+                     help="disturbance at the release, e.g. u=0.005,q=-0.01 (u, w in U, q in "
+                     "1/t_w, theta in rad)")
+    sim.add_argument("--control", default="none", metavar="DESIGN",
+                     help="feedback design of the analysis, or none (default)")
+    sim.add_argument("--limit", type=float, default=10.0, metavar="DEG",
+                     help="largest |control| the controller may ask for, degrees (default 10)")
+    sim.add_argument("--blend", type=float, default=0.25, metavar="BEATS",
+                     help="each control update is blended in over this part of the beat "
+                     "(default 0.25)")
+    sim.add_argument("--hold", type=int, default=0, metavar="BEATS",
+                     help="hold the body at rest for this many beats before the release")
+    sim.add_argument("--steps-per-beat", type=int, default=96,
+                     help="time steps per beat of the quasi-steady and analytic models "
+                     "(default 96; the CFD uses its level's)")
+    sim.add_argument("--fit-skip", type=int, default=2, metavar="BEATS",
+                     help="beats after the release left out of the growth-rate fit (default 2)")
+    sim.add_argument("--threads", type=int, default=0, help="numba threads of the CFD (0: all)")
+    sim.add_argument("--out", help="simulation HDF5 file (checkpoint per beat; resumed by the "
+                     "same command)")
+    sim.add_argument("--figures", nargs="?", const="", metavar="DIR",
+                     help="write states.png, controls.png, path.png into DIR (without DIR: "
+                     "OUT without .h5 + '_figures')")
+    sim.add_argument("--quiet", action="store_true", help="no progress lines")
+    sim.add_argument("--json", action="store_true", help="print a JSON summary to stdout")
+    sim.add_argument("--force", action="store_true",
+                     help="replace an --out file of another kind or of another flight")
+    sim.set_defaults(func=_cmd_simulate)
     return p
 
 

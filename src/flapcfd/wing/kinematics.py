@@ -16,13 +16,15 @@ Composition, with body components unless marked ``_w``:
   omega_rel = dphi/dt e_z' + dpsi/dt e_s: flapping about the stroke-plane
   normal e_z' (pointing down, so that phi grows towards the tail) and the
   flip about the span y_w = e_s (psi grows leading edge up);
-* body: CM velocity v_cm (constant body components for the derivative runs),
-  rate omega_b = (0, q, 0), nose-up positive;
-* Omega_w = R_bw^T (omega_b + omega_rel), V_w = R_bw^T (v_cm + omega_b x r_H);
+* body: CM velocity v_cm (constant body components for the derivative runs,
+  varying in free flight), rate omega_b = (0, q, 0), nose-up positive;
+* Omega_w = R_bw^T (omega_b + omega_rel), V_w = R_bw^T v_H with the hinge
+  velocity v_H = v_cm + omega_b x r_H;
 * for a vector v given by body components, d/dt (R_bw^T v) =
-  R_bw^T (dv/dt - omega_rel x v), hence dV_w = R_bw^T (dv_cm/dt -
-  omega_rel x v_H) and dOmega_w = R_bw^T (domega_rel/dt - omega_rel x
-  omega_b), with domega_rel/dt = ddphi e_z' + ddpsi e_s - dpsi dphi e_f
+  R_bw^T (dv/dt - omega_rel x v) (dv/dt the rate of the body components),
+  hence dV_w = R_bw^T (dv_cm/dt + domega_b/dt x r_H - omega_rel x v_H) and
+  dOmega_w = R_bw^T (domega_b/dt + domega_rel/dt - omega_rel x omega_b),
+  with domega_rel/dt = ddphi e_z' + ddpsi e_s - dpsi dphi e_f
   (de_s/dt = -dphi e_f).
 
 All times and rates are in CFD units (time c̄/U) unless a name says per
@@ -48,6 +50,8 @@ __all__ = [
     "Motion",
     "FrameState",
     "FlappingKinematics",
+    "BodyMotion",
+    "FreeKinematics",
     "RevolvingWing",
     "TranslatingWing",
     "flip_law",
@@ -222,14 +226,16 @@ def _compose(
     psi: tuple[Array, Array, Array],
     r_hinge: ArrayLike,
     v_cm: tuple[Array, Array],
-    q: float,
+    q: ArrayLike,
+    dq: ArrayLike = 0.0,
 ) -> FrameState:
     """Compose stroke-plane tilt, flapping, flip and body motion into a
     FrameState (formulas in the module docstring).
 
     ``phi`` and ``psi`` are (angle, rate, second rate) in CFD time; ``v_cm``
-    is (CM velocity, its time derivative) in body components; ``q`` the
-    constant body pitch rate (CFD units).
+    is (CM velocity, the time derivative of its body components) in body
+    components; ``q`` the body pitch rate and ``dq`` its time derivative
+    (CFD units), scalars or arrays of the shape of ``t``.
     """
     t = np.asarray(t, dtype=float)
     ph, dph, ddph = (np.broadcast_to(a, t.shape) for a in phi)
@@ -250,9 +256,11 @@ def _compose(
     w_rel = dph[..., None] * ez + dps[..., None] * e_s
     dw_rel = ddph[..., None] * ez + ddps[..., None] * e_s - (dps * dph)[..., None] * e_f
     w_b = _vec(zero, q, zero)
+    dw_b = _vec(zero, dq, zero)
     r_H = np.broadcast_to(np.asarray(r_hinge, dtype=float), t.shape + (3,))
     v_H = np.broadcast_to(v_cm[0], t.shape + (3,)) + np.cross(w_b, r_H)
-    dv_H = np.broadcast_to(v_cm[1], t.shape + (3,))
+    # r_H is fixed in the body: d/dt of the body components of v_H
+    dv_H = np.broadcast_to(v_cm[1], t.shape + (3,)) + np.cross(dw_b, r_H)
     return FrameState(
         t=float(t) if t.ndim == 0 else t,
         R_bw=R,
@@ -260,8 +268,64 @@ def _compose(
         V=_rt(R, v_H),
         Omega=_rt(R, w_b + w_rel),
         dV=_rt(R, dv_H - np.cross(w_rel, v_H)),
-        dOmega=_rt(R, dw_rel - np.cross(w_rel, w_b)),
+        dOmega=_rt(R, dw_b + dw_rel - np.cross(w_rel, w_b)),
     )
+
+
+#: (value, first and second time derivative) of a kinematic parameter
+Triple = tuple[ArrayLike, ArrayLike, ArrayLike]
+
+
+def _stroke(s: ArrayLike, tau_c: float, Phi: Triple, phi_bar: Triple) -> tuple[Array, Array, Array]:
+    """phi = phi_bar + (Phi/2) cos(2 pi s) and its two CFD-time derivatives,
+    for an amplitude and mean angle that may vary in time (their rates in
+    ``Phi``, ``phi_bar``; zero rates give the fixed kinematics)."""
+    w = 2.0 * np.pi * np.asarray(s, dtype=float)
+    k = 2.0 * np.pi / tau_c
+    a, da, dda = (0.5 * np.asarray(v, dtype=float) for v in Phi)
+    pb, dpb, ddpb = (np.asarray(v, dtype=float) for v in phi_bar)
+    cw, sw = np.cos(w), np.sin(w)
+    return (pb + a * cw,
+            dpb + da * cw - a * k * sw,
+            ddpb + dda * cw - 2.0 * da * k * sw - a * k**2 * cw)
+
+
+def _attitude(s: ArrayLike, tau_c: float, f: float, alpha_d: Triple,
+              alpha_u: Triple) -> tuple[Array, Array, Array]:
+    """The chord attitude psi of docs/method.md §3 and its two CFD-time
+    derivatives, for angles of attack that may vary in time.
+
+    In each phase psi = a + b F(sigma) with a, b linear in alpha_d, alpha_u
+    (dorsal flip: a = pi - alpha_u, b = -(pi - alpha_d - alpha_u); ventral
+    flip: a = alpha_d, b = pi - alpha_d - alpha_u; translations: a = the
+    angle, b = 0), so psi' = a' + b' F + b F' sigma' and
+    psi'' = a'' + b'' F + 2 b' F' sigma' + b F'' sigma'^2.
+    """
+    ad, dad, ddad = (np.asarray(v, dtype=float) for v in alpha_d)
+    au, dau, ddau = (np.asarray(v, dtype=float) for v in alpha_u)
+    span, dspan, ddspan = np.pi - ad - au, -dad - dau, -ddad - ddau
+    # time since the start of the dorsal flip, in cycles
+    u = np.mod(np.asarray(s, dtype=float) + 0.5 * f, 1.0)
+    dorsal = u < f
+    ventral = (u >= 0.5) & (u < 0.5 + f)
+    down = (u >= f) & (u < 0.5)
+    sig = np.clip(np.where(dorsal, u, u - 0.5) / f, 0.0, 1.0)
+    F, dF, ddF = flip_law(sig)
+    dt_r = f * tau_c
+
+    def pick(up: ArrayLike, d: ArrayLike, v: ArrayLike, tr: ArrayLike) -> Array:
+        # dorsal flip, ventral flip, downstroke, upstroke (default)
+        return np.select([dorsal, ventral, down], [np.broadcast_to(x, u.shape)
+                                                   for x in (up, d, tr)], default=v)
+
+    a = pick(np.pi - au, ad, np.pi - au, ad)
+    da = pick(-dau, dad, -dau, dad)
+    dda = pick(-ddau, ddad, -ddau, ddad)
+    sign = np.select([dorsal, ventral], [-1.0, 1.0], default=0.0)
+    b, db, ddb = sign * span, sign * dspan, sign * ddspan
+    return (a + b * F,
+            da + db * F + b * dF / dt_r,
+            dda + ddb * F + 2.0 * db * dF / dt_r + b * ddF / dt_r**2)
 
 
 def _out(a: Array) -> Array:
@@ -365,30 +429,11 @@ class FlappingKinematics:
         return self.tau_c
 
     def _phi_all(self, s: ArrayLike) -> tuple[Array, Array, Array]:
-        w = 2.0 * np.pi * np.asarray(s, dtype=float)
-        k = 2.0 * np.pi / self.tau_c
-        a = 0.5 * self.Phi
-        return self.phi_bar + a * np.cos(w), -a * k * np.sin(w), -a * k**2 * np.cos(w)
+        return _stroke(s, self.tau_c, (self.Phi, 0.0, 0.0), (self.phi_bar, 0.0, 0.0))
 
     def _psi_all(self, s: ArrayLike) -> tuple[Array, Array, Array]:
-        f = self.flip_fraction
-        span = np.pi - self.alpha_d - self.alpha_u
-        psi_up = np.pi - self.alpha_u
-        # time since the start of the dorsal flip, in cycles
-        u = np.mod(np.asarray(s, dtype=float) + 0.5 * f, 1.0)
-        dorsal = u < f
-        ventral = (u >= 0.5) & (u < 0.5 + f)
-        down = (u >= f) & (u < 0.5)
-        sig = np.clip(np.where(dorsal, u, u - 0.5) / f, 0.0, 1.0)
-        F, dF, ddF = flip_law(sig)
-        psi = np.select(
-            [dorsal, ventral, down],
-            [psi_up - span * F, self.alpha_d + span * F, np.full(u.shape, self.alpha_d)],
-            default=psi_up,
-        )
-        sign = np.select([dorsal, ventral], [-1.0, 1.0], default=0.0)
-        dt_r = f * self.tau_c
-        return psi, sign * span * dF / dt_r, sign * span * ddF / dt_r**2
+        return _attitude(s, self.tau_c, self.flip_fraction, (self.alpha_d, 0.0, 0.0),
+                         (self.alpha_u, 0.0, 0.0))
 
     def phi(self, s: ArrayLike) -> Array:
         """Positional angle phi = phi_bar + (Phi/2) cos(2 pi s)."""
@@ -435,6 +480,88 @@ class FlappingKinematics:
         return _compose(
             t, self.beta, self._phi_all(s), self._psi_all(s), self.r_hinge,
             (v_cm, np.zeros(3)), self.q,
+        )
+
+
+@dataclass(frozen=True)
+class BodyMotion:
+    """The body's motion at one instant or an array of instants, CFD units.
+
+    Attributes
+    ----------
+    v_cm : ndarray, shape (..., 3)
+        CM velocity relative to the still air, body components (U).
+    dv_cm : ndarray, shape (..., 3)
+        Time derivative of those body components (U²/c̄).
+    q, dq : ndarray, shape (...)
+        Pitch rate (U/c̄), nose-up positive, and its time derivative.
+    """
+
+    v_cm: Array
+    dv_cm: Array
+    q: Array
+    dq: Array
+
+
+class ControlSignal(Protocol):
+    """The four controls as functions of CFD time: ``(c, dc, ddc)``, each of
+    shape ``t.shape + (4,)``, in the order ΔΦ, Δα1, Δφ̄, Δα2 (radians and
+    their CFD-time derivatives)."""
+
+    def __call__(self, t: Array) -> tuple[Array, Array, Array]:
+        ...
+
+
+class BodySignal(Protocol):
+    """The body's motion as a function of CFD time."""
+
+    def __call__(self, t: Array) -> BodyMotion:
+        ...
+
+
+@dataclass(frozen=True, eq=False)
+class FreeKinematics:
+    """Flapping kinematics whose controls and body motion vary in time: the
+    wing motion of a body in free flight (docs/method.md §3; the free-flight
+    simulation of ``derivs simulate`` supplies both signals).
+
+    ``base`` gives the fixed kinematics (its own controls already applied,
+    its body motion unused); ``controls(t)`` adds ΔΦ, Δα1, Δφ̄, Δα2 as in
+    :meth:`FlappingKinematics.from_case`, with their rates entering the
+    flapping and flip rates; ``body(t)`` gives the CM velocity, pitch rate
+    and their rates.  The signals are called with the time array of
+    :meth:`frame` and may change between calls (a flight simulation extends
+    them step by step), so the motion is what they say at the moment of the
+    call.
+    """
+
+    base: FlappingKinematics
+    controls: ControlSignal
+    body: BodySignal
+
+    @property
+    def period(self) -> float:
+        """The wing-beat cycle of the base kinematics, tau_c."""
+        return self.base.tau_c
+
+    def frame(self, t: ArrayLike) -> FrameState:
+        """The right wing's frame at CFD time(s) t."""
+        k = self.base
+        t = np.asarray(t, dtype=float)
+        s = t / k.tau_c
+        c, dc, ddc = (np.asarray(x, dtype=float) for x in self.controls(t))
+        b = self.body(t)
+        Phi = (k.Phi + c[..., 0], dc[..., 0], ddc[..., 0])
+        phi_bar = (k.phi_bar + c[..., 2], dc[..., 2], ddc[..., 2])
+        alpha_d = tuple(base + x[..., 1] + x[..., 3]
+                        for base, x in zip((k.alpha_d, 0.0, 0.0), (c, dc, ddc)))
+        alpha_u = tuple(base + x[..., 1] - x[..., 3]
+                        for base, x in zip((k.alpha_u, 0.0, 0.0), (c, dc, ddc)))
+        return _compose(
+            t, k.beta, _stroke(s, k.tau_c, Phi, phi_bar),
+            _attitude(s, k.tau_c, k.flip_fraction, alpha_d, alpha_u), k.r_hinge,
+            (np.asarray(b.v_cm, dtype=float), np.asarray(b.dv_cm, dtype=float)),
+            np.asarray(b.q, dtype=float), np.asarray(b.dq, dtype=float),
         )
 
 
