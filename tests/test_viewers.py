@@ -73,3 +73,42 @@ def test_the_documented_settings_matter(smoke, repo_root, tmp_path):
     points = vtk_to_numpy(block.GetPoints().GetData())
     error = np.abs(points - smoke.nodes.transpose(2, 1, 0, 3).reshape(-1, 3)).max()
     assert points.dtype == np.float32 and 1e-8 < error < 1e-5
+
+
+def test_openfoam_case_reads_in_vtk(smoke, tmp_path):
+    """vtkOpenFOAMReader (ParaView's OpenFOAM reader) on the written case:
+    one hexahedron per cell, the merged points, the patches and their faces."""
+    from vtkmodules.vtkIOGeometry import vtkOpenFOAMReader
+
+    from flapcfd.io.openfoam import write_openfoam
+
+    folder = tmp_path / "hover"
+    write_openfoam(smoke, folder)
+    reader = vtkOpenFOAMReader()
+    reader.SetFileName(str(folder / "hover.foam"))
+    reader.UpdateInformation()
+    arrays = [reader.GetPatchArrayName(i) for i in range(reader.GetNumberOfPatchArrays())]
+    assert arrays == ["internalMesh", "group/wall", "patch/wing", "patch/farfield"]
+    reader.EnableAllPatchArrays()
+    reader.Update()
+    out = reader.GetOutput()
+    blocks = {out.GetMetaData(i).Get(out.NAME()): out.GetBlock(i)
+              for i in range(out.GetNumberOfBlocks())}
+    assert set(blocks) == {"internalMesh", "boundary"}
+    mesh, boundary = blocks["internalMesh"], blocks["boundary"]
+    ni, nj, nk = smoke.shape
+    assert mesh.GetNumberOfCells() == smoke.cells == 5760
+    assert set(vtk_to_numpy(mesh.GetCellTypes()).tolist()) == {12}  # VTK_HEXAHEDRON
+    # the periodic nodes j = NJ-1 and the sheet's mirror nodes are merged:
+    # 13 x 21 and 11 per plane on the 12 node planes beyond and at the span ends
+    assert mesh.GetNumberOfPoints() == ni * nj * nk - ni * nk - 11 * 12 == 6420
+    patches = {boundary.GetMetaData(i).Get(boundary.NAME()):
+               boundary.GetBlock(i).GetNumberOfCells() for i in range(boundary.GetNumberOfBlocks())}
+    k0, k1 = smoke.k_wall
+    assert patches == {"wing": (nj - 1) * (k1 - k0),
+                       "farfield": (nj - 1) * (nk - 1) + 2 * (ni - 1) * (nj - 1)}
+    assert patches == {"wing": 240, "farfield": 1056}
+    bounds = mesh.GetBounds()  # the reader keeps float32 points
+    np.testing.assert_allclose(bounds, [smoke.nodes[..., c].min() if h == 0 else
+                                        smoke.nodes[..., c].max()
+                                        for c in range(3) for h in (0, 1)], rtol=1e-7)

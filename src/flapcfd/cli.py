@@ -1,6 +1,7 @@
 """The ``flapcfd`` command: the grid generator and the flow solver of a case.
 
-    flapcfd grid CASE --level L [--out grid.h5] [--plot3d P] [--png P] [--json] [--force]
+    flapcfd grid CASE --level L [--out grid.h5] [--plot3d P] [--openfoam DIR] [--png P]
+                 [--json] [--force]
     flapcfd run  CASE --level L [--cycles N] [--out run.h5] [--restart run.h5]
                  [--initial-flow other.h5] [--fields-at 0.25,0.5 [--fields-out P]] [--json]
                  [--force]
@@ -37,6 +38,8 @@ def _cmd_grid(args: argparse.Namespace) -> int:
     for opt, path in (("--plot3d", args.plot3d), ("--png", args.png)):
         if path:
             check_output(path, None, force=True, option=opt)
+    if args.openfoam:
+        check_output(args.openfoam, None, option="--openfoam", folder=True)
     wing = Wing.from_case(case)
     grid = build_grid(case, level)
     m, err = wing.planform.moments, wing.planform.errors()
@@ -58,6 +61,14 @@ def _cmd_grid(args: argparse.Namespace) -> int:
     if args.plot3d:
         write_plot3d(grid, args.plot3d)
         print(f"wrote {args.plot3d} (PLOT3D whole-format ASCII, units of the mean chord)")
+    if args.openfoam:
+        from flapcfd.io.openfoam import write_openfoam
+
+        mesh = write_openfoam(grid, args.openfoam)
+        counts = ", ".join(f"{name} {n}" for name, (_, n) in mesh.patches.items())
+        print(f"wrote {args.openfoam}/constant/polyMesh (OpenFOAM, ASCII, units of the mean "
+              f"chord): {mesh.n_cells} cells, {len(mesh.points)} points, "
+              f"{mesh.n_internal_faces} internal faces, patches {counts}")
     if args.png:
         plot_grid(grid, wing, args.png)
         print(f"wrote {args.png}")
@@ -242,13 +253,17 @@ def build_parser() -> argparse.ArgumentParser:
         description=wrapped("Build the O-H grid of the case's wing at a grid level and print its "
         "planform check and quality report; optionally write it (HDF5, PLOT3D) and draw it."),
         epilog="example:\n  flapcfd grid cases/hoverfly.toml --level smoke --out grid.h5 "
-        "--plot3d grid.p3d --png grid.png")
+        "--plot3d grid.p3d --png grid.png\n"
+        "  flapcfd grid cases/hoverfly.toml --level smoke --openfoam hoverfly-foam")
     g.add_argument("case", help="case file (TOML)")
     g.add_argument("--level", help=f"grid level ({levels}); default: the case's [cfd] level")
     g.add_argument("--json", action="store_true",
                    help="print the planform check and quality report as JSON")
     g.add_argument("--out", help="write the grid to this HDF5 file")
     g.add_argument("--plot3d", help="also write a PLOT3D whole-format ASCII grid")
+    g.add_argument("--openfoam", metavar="DIR",
+                   help="also write an OpenFOAM case folder with the grid's polyMesh "
+                   "(DIR/constant/polyMesh; patches wing and farfield)")
     g.add_argument("--png", help="draw planform and grid slices to this PNG")
     g.add_argument("--force", action="store_true",
                    help="replace an --out file of another kind (not a grid file)")
