@@ -18,7 +18,7 @@ from derivs.aero import AnalyticAero
 from derivs.case import derivs_case
 from derivs.cli import main as derivs_main
 from derivs.pipeline import run_pipeline
-from derivs.resultsfile import load_derivative_set
+from derivs.resultsfile import load_derivative_set, run_name
 from flapcfd.cli import main as flapcfd_main
 from flapcfd.io.h5 import HASH_ATTR, DamagedError, verify
 from flapcfd.io.runfile import read_record
@@ -116,19 +116,23 @@ def test_resume_recomputes_a_damaged_stored_run(pipeline_file, hoverfly_case, tm
     path = tmp_path / "r.h5"
     shutil.copyfile(pipeline_file[0], path)
     with h5py.File(path, "r") as f:
-        key = sorted(f["runs"])[3]
-    flip(path, f"runs/{key}/cycle_CV")
+        name = sorted(f["runs"])[3]
+        key = f["runs"][name].attrs["key"]
+    flip(path, f"runs/{name}/cycle_CV")
     lines: list[str] = []
     dcase = derivs_case(hoverfly_case)
     res = run_pipeline(dcase, AnalyticAero(dcase.case), path, log=lines.append)
     damaged = [s for s in lines if "damaged" in s]
-    assert len(damaged) == 1 and f"runs/{key}" in damaged[0] and "evaluated again" in damaged[0]
+    assert len(damaged) == 1 and f"runs/{name}" in damaged[0] and "evaluated again" in damaged[0]
     assert res.n_evaluated == 1
     first = pipeline_file[1].derivatives
     assert res.derivatives.stability == first.stability
     assert res.derivatives.control == first.control
     with h5py.File(path, "r") as f:
-        assert verify(f["runs"][key]) is True
+        # the damaged run is gone; its recomputed copy is the newest run
+        assert name not in f["runs"]
+        assert verify(f["runs"][run_name(f, key)]) is True
+        assert run_name(f, key) == max(f["runs"])
 
 
 def test_files_without_checksums_are_read_unverified(pipeline_file, hoverfly_case, tmp_path):

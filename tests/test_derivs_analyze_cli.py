@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from derivs.cli import main
-from flapcfd.io.provenance import FORMAT_VERSION, read_stamp
+from derivs.resultsfile import VERSION
+from flapcfd.io.provenance import read_stamp
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -64,7 +65,7 @@ def test_results_file_and_figures(results, published):
         assert p.read_bytes()[:8] == PNG
     with h5py.File(results, "r") as f:
         s = read_stamp(f)
-        assert s["format"] == "derivs-results" and s["format_version"] == FORMAT_VERSION
+        assert s["format"] == "derivs-results" and s["format_version"] == VERSION == "2.0"
         assert s["creator"] == "flapcfd" and s["creator_version"]
         assert s["input/derivatives"] == published.read_text()
         for name in ("linear/A", "linear/B", "linear/eigenvalues", "linear/eigenvectors",

@@ -7,7 +7,7 @@ The check reads the section's structure: one subsection per group (a
 heading naming the group's path, ``<...>`` standing for any name), its
 backticked names (datasets, attributes, relative paths such as
 ``history/key``) and the section's conventions (``units``, ``rows``,
-``columns``, ``doc`` on any dataset).  What ``runs/<key>/meta/`` holds is
+``columns``, ``doc`` on any dataset).  What ``runs/<name>/meta/`` holds is
 the model's own (``RunResult.meta``) and is not checked below the group.
 """
 
@@ -23,7 +23,7 @@ from derivs.pipeline import run_pipeline
 
 #: Groups whose members are named by the data (heading placeholders).
 _PLACEHOLDERS = (
-    (("runs",), "<key>"),
+    (("runs",), "<name>"),
     (("series",), "<variable>"),
     (("fits",), "<derivative>"),
     (("linear", "designs"), "<name>"),
@@ -33,13 +33,13 @@ _PLACEHOLDERS = (
 
 def _normal(name: str) -> str | None:
     """A file path with data-given names replaced by the schema's
-    placeholders; ``None`` below ``runs/<key>/meta/``."""
+    placeholders; ``None`` below ``runs/<name>/meta/``."""
     parts = name.split("/")
     for prefix, placeholder in _PLACEHOLDERS:
         n = len(prefix)
         if tuple(parts[:n]) == prefix and len(parts) > n:
             parts[n] = placeholder
-    if parts[:3] == ["runs", "<key>", "meta"] and len(parts) > 3:
+    if parts[:3] == ["runs", "<name>", "meta"] and len(parts) > 3:
         return None
     return "/".join(parts)
 
@@ -56,7 +56,7 @@ def _contents(path) -> tuple[set[str], set[str], set[tuple[str, str]]]:
             if norm is None:
                 return
             (groups if isinstance(obj, h5py.Group) else datasets).add(norm)
-            if norm != "runs/<key>/meta":  # the model's own attributes
+            if norm != "runs/<name>/meta":  # the model's own attributes
                 attrs.update((norm, a) for a in obj.attrs)
 
         f.visititems(visit)

@@ -27,7 +27,7 @@ from derivs.problem import (
 )
 from derivs.case import derivs_case
 from derivs.cli import main
-from derivs.resultsfile import read_derivative_set_h5
+from derivs.resultsfile import read_derivative_set_h5, run_keys
 from derivs.pipeline import run_pipeline
 from derivs.store import RunStore, StoreLockedError, StoreMismatchError
 from derivs.trim import TrimError
@@ -128,12 +128,17 @@ def test_results_file_and_analyze(default_run, capsys):
     with h5py.File(out, "r") as f:
         assert f.attrs["format"] == "derivs-results"
         assert len(f["runs"]) == res.n_evaluated
+        # runs named by number, in the order they finished, the key an attribute
+        assert list(f["runs"]) == [f"{i:04d}" for i in range(res.n_evaluated)]
+        assert [f["runs"][n].attrs["index"] for n in f["runs"]] == list(range(res.n_evaluated))
+        keys = set(run_keys(f))
+        assert len(keys) == res.n_evaluated
         assert set(f["series"]) == set(VARIABLES)
         assert set(f["fits"]) == set(STABILITY_NAMES + CONTROL_NAMES)
         assert f["fits/Mphibar"].attrs["derivative"] == res.derivatives.control["Mphibar"]
-        assert f["equilibrium"].attrs["key"] in f["runs"]
+        assert f["equilibrium"].attrs["key"] in keys
         for var in VARIABLES:  # every series point is a stored run
-            assert all(k in f["runs"] for k in f["series"][var]["key"].asstr()[()])
+            assert all(k in keys for k in f["series"][var]["key"].asstr()[()])
         assert "A" in f["linear"] and "fit_order = 2" in f["input/case"].asstr()[()]
     back = read_derivative_set_h5(out)
     assert _all(back) == _all(res.derivatives)
@@ -166,7 +171,7 @@ def test_resume_after_a_kill_redoes_only_unfinished_runs(hoverfly_case, repo_roo
     proc.stderr.close()
     assert proc.returncode == -signal.SIGKILL
     with h5py.File(out, "r") as f:
-        before = set(f["runs"])
+        before = set(run_keys(f))
         assert "linear" not in f
     dcase = derivs_case(hoverfly_case)
     counting = Counting(AnalyticAero(dcase.case))
@@ -254,7 +259,7 @@ def test_mpi_gives_the_serial_derivatives(hoverfly_case, tmp_path, default_run):
             assert parallel["derivatives"][table][name] == pytest.approx(v, abs=1e-12), name
     with h5py.File(out, "r") as f:
         with h5py.File(serial.out, "r") as g:
-            assert set(f["runs"]) == set(g["runs"])
+            assert set(run_keys(f)) == set(run_keys(g))
 
 
 @pytest.mark.parametrize("pool, running, queued, ranks, expected", [

@@ -48,7 +48,9 @@ def test_round_trip(tmp_path, model):
     with h5py.File(tmp_path / "r.h5", "r") as f:
         stamp = read_stamp(f)
         assert stamp["format"] == "derivs-results" and "input/case" in stamp
-        g = f["runs"][p.key()]
+        assert list(f["runs"]) == ["0000"]
+        g = f["runs"]["0000"]
+        assert g.attrs["key"] == p.key() and g.attrs["index"] == 0
         assert g.attrs["u_plus"] == pytest.approx(p.u_plus) and g.attrs["X"] == r.X
         assert json.loads(f["runs"].attrs["settings"]) == SETTINGS
 
@@ -155,7 +157,7 @@ def test_kill_during_a_write_loses_nothing_finished(tmp_path, model, repo_root):
         assert store.get(p0).X == pytest.approx(model.evaluate(p0).X)
     assert not (tmp_path / "r.h5.tmp").exists()
     with h5py.File(path, "r") as f:
-        assert list(f["runs"]) == [p0.key()]
+        assert list(f["runs"]) == ["0000"] and f["runs/0000"].attrs["key"] == p0.key()
 
 
 

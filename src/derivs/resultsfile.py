@@ -7,8 +7,10 @@ Every group of the file is written and read here, and nowhere else
   pipeline's attributes (:func:`read_root`);
 - ``runs/``: the run store's evaluations (:func:`write_runs_header`,
   :func:`write_run`, :func:`read_runs_header`, :func:`read_run_index`,
-  :func:`read_run_attrs`, :func:`read_run`, :func:`run_keys`); the locking
-  and the atomic transactions stay :class:`derivs.store.RunStore`'s;
+  :func:`read_run_attrs`, :func:`read_run`, :func:`run_keys`,
+  :func:`run_names`, :func:`run_name`, :func:`upgrade_runs`), one group per
+  run named by its number (``runs/0007``), its point's key an attribute; the
+  locking and the atomic transactions stay :class:`derivs.store.RunStore`'s;
 - ``equilibrium/`` (:func:`write_equilibrium`, :func:`read_equilibrium`);
 - ``series/`` and ``fits/`` (:func:`write_series`, :func:`read_series`,
   :func:`read_fits`);
@@ -18,6 +20,13 @@ Every group of the file is written and read here, and nowhere else
   :func:`stored_settings`);
 - whole files: :func:`open_results`, :func:`write_results` (``derivs
   analyze``), :func:`write_pipeline` (the pipeline's last write).
+
+Format versions (root attribute ``format_version``, :data:`VERSION`): 1.0
+named the runs by their point's key; 2.0 names them by number.  Files of
+version 1.0 are read as they are (a run group without a ``key`` attribute
+is keyed by its name) and upgraded by the next write of the run store
+(:func:`upgrade_runs`); a file of a newer version than :data:`VERSION` is
+refused by :func:`open_results`, naming the file and both versions.
 
 Writers take an open, writable file (inside
 :meth:`derivs.store.RunStore.transaction` for the pipeline); readers take an
@@ -71,6 +80,7 @@ if TYPE_CHECKING:  # the pipeline and the series write through this module
 
 __all__ = [
     "FORMAT",
+    "VERSION",
     "open_results",
     "is_hdf5",
     "read_root",
@@ -89,6 +99,9 @@ __all__ = [
     "copy_intact",
     "OUTCOME_GROUPS",
     "run_keys",
+    "run_names",
+    "run_name",
+    "upgrade_runs",
     "StoredEquilibrium",
     "write_equilibrium",
     "read_equilibrium",
@@ -109,8 +122,11 @@ __all__ = [
 ]
 
 FORMAT = "derivs-results"
+#: The results file's format version: 2.0 names the runs by number
+#: (``runs/0000``, ``runs/0001``, ...), 1.0 named them by their point's key.
+VERSION = "2.0"
 _WHAT = "derivs results file"
-#: Datasets of ``runs/<key>/``.
+#: Datasets of ``runs/<name>/``.
 _HISTORIES = ("t", "CV", "CH", "CM", "cycle_CV", "cycle_CH", "cycle_CM")
 #: The groups the pipeline's last write replaces.
 _OUTCOME = ("equilibrium", "series", "fits", "derivatives", "linear")
@@ -128,7 +144,33 @@ def open_results(path: str | Path, mode: str = "r", *, strict: bool = True) -> h
     set written by other means).  Errors are
     :class:`~flapcfd.config.ConfigError` naming the file.
     """
-    return open_h5(path, FORMAT if strict else None, mode, what=_WHAT)
+    f = open_h5(path, FORMAT if strict else None, mode, what=_WHAT)
+    if strict and mode in ("r", "r+", "a") and "format_version" in f.attrs:
+        try:
+            _check_version(f, path)
+        except ConfigError:
+            f.close()
+            raise
+    return f
+
+
+def _version(f: h5py.File) -> tuple[int, ...]:
+    """The file's format version as numbers (1.0 when it has none)."""
+    text = h5_text(f.attrs.get("format_version", "1.0"))
+    try:
+        return tuple(int(p) for p in text.split("."))
+    except ValueError:
+        raise ConfigError(f"{f.filename}: format_version {text!r} is not a version "
+                          "number") from None
+
+
+def _check_version(f: h5py.File, path: str | Path) -> None:
+    have, known = _version(f), tuple(int(p) for p in VERSION.split("."))
+    if have[0] > known[0]:
+        raise ConfigError(
+            f"{path}: results file format version {h5_text(f.attrs['format_version'])} is "
+            f"newer than this derivs ({__version__}) reads (up to {VERSION}); update derivs "
+            "to read it")
 
 
 def is_hdf5(path: str | Path) -> bool:
@@ -205,15 +247,19 @@ class RunsHeader:
 
 
 def write_runs_header(f: h5py.File, inputs: Mapping[str, str], model: str, description: str,
-                      settings_json: str) -> None:
-    """Stamp the file as a results file (provenance, ``inputs`` under
-    ``/input``) and set the attributes of ``runs/`` (created when missing)."""
-    stamp(f, FORMAT, dict(inputs))
+                      settings_json: str) -> int:
+    """Stamp the file as a results file of :data:`VERSION` (provenance,
+    ``inputs`` under ``/input``) and set the attributes of ``runs/`` (created
+    when missing); the runs of an older file are first renamed
+    (:func:`upgrade_runs`), and how many is returned."""
+    renamed = upgrade_runs(f)
+    stamp(f, FORMAT, dict(inputs), version=VERSION)
     seal(f["input"])
     runs = f.require_group("runs")
     runs.attrs["model"] = model
     runs.attrs["description"] = description
     runs.attrs["settings"] = settings_json
+    return renamed
 
 
 def read_runs_header(f: h5py.File) -> RunsHeader | None:
@@ -255,55 +301,144 @@ def _read_meta(group: h5py.Group) -> dict[str, Any]:
     return out
 
 
+def _number(name: str) -> int | None:
+    return int(name) if name.isdigit() else None
+
+
+def _next_number(f: h5py.File) -> int:
+    numbers = [n for n in map(_number, f["runs"]) if n is not None]
+    return max(numbers) + 1 if numbers else 0
+
+
+def _name(number: int) -> str:
+    """A run's group name: its number, four digits at least."""
+    return f"{number:04d}"
+
+
 def write_run(f: h5py.File, key: str, point: EvalPoint, result: RunResult, *, model: str,
-              index: int, session: str, finished: str, wall_s: float,
-              checkpoint: str | None) -> None:
-    """Write ``runs/<key>/``: the inputs and the store's bookkeeping as
-    attributes, the histories and cycle means as datasets, ``result.meta``
-    in ``meta/`` (``checkpoint``: the relative path, or ``None``)."""
-    g = checked(f["runs"].create_group(key))
-    for name, v in point.as_dict().items():
-        g.attrs[name] = v
+              session: str, finished: str, wall_s: float, checkpoint: str | None) -> str:
+    """Write a finished run as ``runs/<NNNN>/``, the next free number (also
+    its attribute ``index``), and return that name: ``key`` and the inputs
+    and the store's bookkeeping as attributes, the histories and cycle
+    means as datasets, ``result.meta`` in ``meta/`` (``checkpoint``: the
+    relative path, or ``None``)."""
+    number = _next_number(f)
+    name = _name(number)
+    g = checked(f["runs"].create_group(name))
+    g.attrs["key"] = key
+    for attr, v in point.as_dict().items():
+        g.attrs[attr] = v
     g.attrs["X"], g.attrs["Z"], g.attrs["M"] = result.X, result.Z, result.M
     g.attrs["periodic"] = bool(result.periodic)
     g.attrs["model"] = model
-    g.attrs["index"] = index
+    g.attrs["index"] = number
     g.attrs["session"] = session
     g.attrs["finished"] = finished
     g.attrs["wall_s"] = float(wall_s)
     if checkpoint is not None:
         g.attrs["checkpoint"] = checkpoint
-    for name in _HISTORIES:
-        g.create_dataset(name, data=np.asarray(getattr(result, name), dtype=float))
-    for name in _HISTORIES:
-        g[name].attrs["units"] = ("wing beats" if name == "t" else
-                                  "1/2 rho U^2 St c" if name.endswith("CM") else "1/2 rho U^2 St")
+    for hist in _HISTORIES:
+        g.create_dataset(hist, data=np.asarray(getattr(result, hist), dtype=float))
+    for hist in _HISTORIES:
+        g[hist].attrs["units"] = ("wing beats" if hist == "t" else
+                                  "1/2 rho U^2 St c" if hist.endswith("CM") else "1/2 rho U^2 St")
     _write_meta(g.create_group("meta"), result.meta)
     seal(g)
+    return name
 
 
-def run_keys(f: h5py.File) -> list[str]:
-    """The keys of the stored runs (none without ``runs/``)."""
+def _key_of(group: h5py.Group, name: str) -> str:
+    """The point key of a run group: its ``key`` attribute, or its name in
+    a file of version 1.0."""
+    return h5_text(group.attrs["key"]) if "key" in group.attrs else name
+
+
+def run_names(f: h5py.File) -> list[str]:
+    """The group names of the stored runs, in the file's order (none without
+    ``runs/``)."""
     return list(f["runs"]) if "runs" in f else []
 
 
-def read_run_attrs(f: h5py.File, key: str) -> dict[str, Any]:
-    """The attributes of ``runs/<key>/`` (inputs, X, Z, M, periodic, model,
-    index, session, finished, wall_s, checkpoint when present)."""
-    return _attrs(f["runs"][key])
+def run_name(f: h5py.File, ref: str) -> str:
+    """The group name (below ``runs/``) of the run ``ref``: a point key or a
+    group name (KeyError if no such run)."""
+    runs = f["runs"]
+    if ref in runs:
+        return ref
+    for name, g in runs.items():
+        try:
+            if _key_of(g, name) == ref:
+                return name
+        except (OSError, RuntimeError, KeyError, ValueError, TypeError):
+            continue  # a damaged run: not the one looked for
+    raise KeyError(f"{f.filename}: no stored run {ref}")
+
+
+def _run(f: h5py.File, ref: str) -> h5py.Group:
+    return f["runs"][run_name(f, ref)]
+
+
+def upgrade_runs(f: h5py.File) -> int:
+    """Rename the runs of a version-1.0 file (groups named by their key) to
+    numbers in the order they finished (attribute ``index``), recording the
+    key as the attribute ``key`` and the number as ``index``; a run whose
+    checksum matched is sealed again, one without a checksum stays
+    unverified.  Returns how many runs were renamed (0 for a file of
+    version 2.0 or without runs).  Call it on an intact file (the run store
+    drops damaged runs first)."""
+    if "runs" not in f or _version(f) >= (2,):
+        return 0
+    runs = f["runs"]
+    old = [name for name in runs if "key" not in runs[name].attrs]
+    old.sort(key=lambda name: (int(runs[name].attrs.get("index", 0)), name))
+    number = _next_number(f)
+    for name in old:
+        sealed = verify(runs[name])
+        new = _name(number)
+        runs.move(name, new)
+        g = runs[new]
+        g.attrs["key"] = name
+        g.attrs["index"] = number
+        if sealed:
+            seal(g)
+        number += 1
+    return len(old)
+
+
+def run_keys(f: h5py.File) -> list[str]:
+    """The point keys of the stored runs, in the file's order (none without
+    ``runs/``)."""
+    return [_key_of(g, name) for name, g in f["runs"].items()] if "runs" in f else []
+
+
+def read_run_attrs(f: h5py.File, ref: str) -> dict[str, Any]:
+    """The attributes of the run ``ref`` (a point key or a group name):
+    key, inputs, X, Z, M, periodic, model, index, session, finished, wall_s,
+    checkpoint when present; ``key`` is filled in for a version-1.0 run."""
+    name = run_name(f, ref)
+    g = f["runs"][name]
+    return {**_attrs(g), "key": _key_of(g, name)}
 
 
 def read_run_index(f: h5py.File) -> dict[str, dict[str, Any]]:
-    """:func:`read_run_attrs` of every stored run, by key."""
-    return {key: _attrs(g) for key, g in f["runs"].items()} if "runs" in f else {}
+    """:func:`read_run_attrs` of every stored run, by point key, in the
+    file's order."""
+    if "runs" not in f:
+        return {}
+    out = {}
+    for name, g in f["runs"].items():
+        key = _key_of(g, name)
+        out[key] = {**_attrs(g), "key": key}
+    return out
 
 
-def verify_run(f: h5py.File, key: str) -> bool:
-    """Check ``runs/<key>/`` against its recorded checksum: ``True`` when it
-    matches, ``False`` when it has none (written before checksums were
-    recorded); a :class:`~flapcfd.io.h5.DamagedError` naming the run when
-    it does not match or cannot be read."""
-    return verify(f["runs"][key])
+def verify_run(f: h5py.File, ref: str) -> bool:
+    """Check the run ``ref`` (a point key or a group name) against its
+    recorded checksum: ``True`` when it matches, ``False`` when it has none
+    (written before checksums were recorded); a
+    :class:`~flapcfd.io.h5.DamagedError` naming the run when it does not
+    match or cannot be read."""
+    return verify(_run(f, ref))
 
 
 #: The groups the pipeline computes from the stored runs (a damaged one is
@@ -319,9 +454,9 @@ def verify_group(f: h5py.File, name: str) -> bool:
 
 def copy_intact(old: h5py.File, new: h5py.File, runs: set[str], drop: Iterable[str]) -> None:
     """Copy a results file into an empty, writable one, keeping only the
-    stored runs named in ``runs`` and leaving out the groups in ``drop``
-    (damaged ones): the root attributes, ``input/``, ``runs/`` with its
-    attributes, and every other group as it is."""
+    stored runs whose group names are in ``runs`` and leaving out the groups
+    in ``drop`` (damaged ones): the root attributes, ``input/``, ``runs/``
+    with its attributes, and every other group as it is."""
     new.attrs.update({k: v for k, v in old.attrs.items()})
     drop = set(drop)
     for name in old:
@@ -337,10 +472,10 @@ def copy_intact(old: h5py.File, new: h5py.File, runs: set[str], drop: Iterable[s
                 old.copy(old["runs"][key], g, name=key)
 
 
-def read_run(f: h5py.File, key: str) -> RunResult:
-    """The :class:`RunResult` stored as ``runs/<key>/`` (KeyError if none),
-    verified against its checksum (:func:`verify_run`)."""
-    g = f["runs"][key]
+def read_run(f: h5py.File, ref: str) -> RunResult:
+    """The :class:`RunResult` of the run ``ref``, a point key or a group name
+    (KeyError if none), verified against its checksum (:func:`verify_run`)."""
+    g = _run(f, ref)
     verify(g)
     return RunResult(
         **{name: g[name][()] for name in _HISTORIES},
@@ -872,7 +1007,7 @@ def write_results(path: str | Path, dset: DerivativeSet, analysis: LinearAnalysi
     referenced case) is in ``/input``.
     """
     with atomic_h5(path) as f:
-        stamp(f, FORMAT, dset.inputs())
+        stamp(f, FORMAT, dset.inputs(), version=VERSION)
         seal(f["input"])
         f.attrs["derivs_version"] = __version__
         write_derivatives(f, dset)

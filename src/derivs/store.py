@@ -1,9 +1,12 @@
 """The run store: every finished evaluation, kept in the results HDF5 file.
 
-Each finished evaluation is saved at once as ``runs/<key>`` (inputs as
-attributes, C_V, C_H, C_M histories and cycle means as datasets), keyed by
-:meth:`derivs.problem.EvalPoint.key`, so that a pipeline killed at any moment
-resumes without redoing finished runs.
+Each finished evaluation is saved at once as ``runs/<NNNN>`` (the run's
+number in the order runs were saved: ``runs/0000``, ``runs/0001``, ...;
+inputs and the point's :meth:`derivs.problem.EvalPoint.key` as attributes,
+C_V, C_H, C_M histories and cycle means as datasets) and found again by its
+key, so that a pipeline killed at any moment resumes without redoing
+finished runs.  A file of format version 1.0 (runs named by their key) is
+upgraded by the store's first write (:func:`derivs.resultsfile.upgrade_runs`).
 
 Crash safety: the file on disk is only ever replaced whole.  A
 :meth:`RunStore.transaction` builds the new file in memory from the results
@@ -18,7 +21,7 @@ of the process) while open.  A second writer is refused with
 :class:`StoreLockedError`; a lock left by a process that no longer runs is
 taken over with a warning.
 
-Runs are only reused intact: each ``runs/<key>`` carries a SHA-256 content
+Runs are only reused intact: each ``runs/<NNNN>`` carries a SHA-256 content
 hash (and its datasets HDF5's Fletcher32 checksum, :mod:`flapcfd.io.h5`);
 a stored run that does not match is left out of the index
 (:attr:`RunStore.damaged` names it), so the pipeline evaluates it again and
@@ -70,7 +73,8 @@ from derivs.resultsfile import (
     read_runs_header,
     OUTCOME_GROUPS,
     copy_intact,
-    run_keys,
+    run_name,
+    run_names,
     verify_group,
     verify_run,
     write_run,
@@ -94,6 +98,7 @@ class StoredRun:
     """What the store knows of a finished run without reading its histories."""
 
     key: str
+    name: str  # the group below runs/
     point: EvalPoint
     X: float
     Z: float
@@ -244,9 +249,14 @@ class RunStore:
                 # never delete inside a damaged file: write a new one from
                 # what is intact
                 with open_results(self.path) as old, atomic_h5(self.path) as new:
-                    copy_intact(old, new, set(self._records), self._dropped)
+                    copy_intact(old, new, {r.name for r in self._records.values()},
+                                self._dropped)
             with self.transaction() as f:
-                write_runs_header(f, inputs, model_name, description, self._settings_json)
+                if write_runs_header(f, inputs, model_name, description, self._settings_json):
+                    # a file of version 1.0: its runs were renamed
+                    self._records = {key: self._record(name, read_run_attrs(f, name))
+                                     for key, name in ((k, run_name(f, k))
+                                                       for k in self._records)}
         except BaseException:
             self._lock.release()
             raise
@@ -268,14 +278,15 @@ class RunStore:
                     f"{self.path}: holds runs of aerodynamic model {old_model!r} made with "
                     f"other settings (differing: {', '.join(diff) or 'model'}); they cannot be "
                     "reused. Choose another --out or remove the file.")
-            for key in run_keys(f):
+            for name in run_names(f):
                 try:
-                    if not verify_run(f, key):
+                    if not verify_run(f, name):
                         self.unverified += 1
-                    self._records[key] = self._record(key, read_run_attrs(f, key))
+                    record = self._record(name, read_run_attrs(f, name))
+                    self._records[record.key] = record
                 except (DamagedError, OSError, RuntimeError, KeyError, ValueError, TypeError,
                         AttributeError) as exc:
-                    self.damaged.append(f"{self.path}: stored run runs/{key} is damaged "
+                    self.damaged.append(f"{self.path}: stored run runs/{name} is damaged "
                                         f"({exc}); it is not reused but evaluated again")
             for name in OUTCOME_GROUPS:
                 try:
@@ -287,11 +298,11 @@ class RunStore:
                     self.damaged.append(f"{self.path}: {name}/ is damaged ({exc}); it is "
                                         "left out and computed again")
 
-    def _record(self, key: str, a: Mapping[str, Any]) -> StoredRun:
+    def _record(self, name: str, a: Mapping[str, Any]) -> StoredRun:
         ckpt = a.get("checkpoint")
         return StoredRun(
-            key=key, point=EvalPoint.from_dict(a), X=float(a["X"]), Z=float(a["Z"]),
-            M=float(a["M"]), periodic=bool(a["periodic"]), index=int(a["index"]),
+            key=str(a["key"]), name=name, point=EvalPoint.from_dict(a), X=float(a["X"]),
+            Z=float(a["Z"]), M=float(a["M"]), periodic=bool(a["periodic"]), index=int(a["index"]),
             session=str(a["session"]), wall_s=float(a["wall_s"]),
             checkpoint=None if ckpt is None else str((self.path.parent / ckpt).resolve()),
         )
@@ -315,13 +326,15 @@ class RunStore:
             raise ValueError(f"{self.path}: run {key} is stored already")
         ckpt = result.meta.get("checkpoint")
         with self.transaction() as f:
-            if key in run_keys(f):  # a damaged copy, left out of the index
-                del f["runs"][key]
-            write_run(f, key, point, result, model=self.model_name, index=len(self._records),
-                      session=self.session, finished=_now(), wall_s=wall_s,
-                      checkpoint=None if ckpt is None else os.path.relpath(
-                          Path(ckpt).resolve(), self.path.parent.resolve()))
-            record = self._record(key, read_run_attrs(f, key))
+            try:  # a damaged copy, left out of the index
+                del f["runs"][run_name(f, key)]
+            except KeyError:
+                pass
+            name = write_run(f, key, point, result, model=self.model_name,
+                             session=self.session, finished=_now(), wall_s=wall_s,
+                             checkpoint=None if ckpt is None else os.path.relpath(
+                                 Path(ckpt).resolve(), self.path.parent.resolve()))
+            record = self._record(name, read_run_attrs(f, name))
         self._records[key] = record
         return record
 
@@ -342,7 +355,7 @@ class RunStore:
         if key not in self._records:
             return None
         with open_results(self.path) as f:
-            return read_run(f, key)
+            return read_run(f, self._records[key].name)
 
     def nearest_restart(self, point: EvalPoint) -> str | None:
         """Checkpoint of the finished periodic run nearest to ``point``, if any.

@@ -21,17 +21,20 @@ __all__ = ["FORMAT_VERSION", "stamp", "read_stamp", "h5_text"]
 FORMAT_VERSION = "1.0"
 
 
-def stamp(f: h5py.File, kind: str, inputs: dict[str, str] | None = None) -> None:
+def stamp(f: h5py.File, kind: str, inputs: dict[str, str] | None = None,
+          version: str = FORMAT_VERSION) -> None:
     """Write provenance into an open, writable HDF5 file.
 
     ``kind`` names the file's format (``"flapcfd-grid"``, ``"flapcfd-run"``,
-    ``"derivs-results"``, ...); ``inputs`` maps names (``"case"``,
-    ``"derivatives"``) to the full text of the input files.
+    ``"derivs-results"``, ...) and ``version`` its version (default
+    :data:`FORMAT_VERSION`; a format whose layout changed passes its own);
+    ``inputs`` maps names (``"case"``, ``"derivatives"``) to the full text
+    of the input files.
     """
     import numba
 
     f.attrs["format"] = kind
-    f.attrs["format_version"] = FORMAT_VERSION
+    f.attrs["format_version"] = version
     f.attrs["creator"] = "flapcfd"
     f.attrs["creator_version"] = __version__
     f.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
