@@ -22,6 +22,7 @@ ALLOWED = {
     "flapcfd.threads": (),
     "flapcfd.case": ("flapcfd.config",),
     "flapcfd.results": (),
+    "flapcfd.settling": (),
     "flapcfd.wing": ("flapcfd.config", "flapcfd.case", "flapcfd.results", "flapcfd.wing"),
     "flapcfd.mesh": ("flapcfd.config", "flapcfd.case", "flapcfd.wing", "flapcfd.kernels",
                      "flapcfd.mesh"),
