@@ -16,7 +16,14 @@ import pytest
 from fakes import fake_factory, transient_mean
 from flapcfd.io.runfile import read_record, read_run
 from flapcfd.results import cycle_means, periodic_change
-from flapcfd.solver.run import RestartMismatch, RunDiverged, RunInterrupted, run_case
+from flapcfd.settling import estimate_limit
+from flapcfd.solver.run import (
+    RestartMismatch,
+    RunDiverged,
+    RunInterrupted,
+    SettledResponse,
+    run_case,
+)
 
 N = 8
 R = 0.5 ** (1 / N)  # the fake's transient halves every cycle
@@ -81,6 +88,58 @@ def test_periodicity_stops_at_the_right_cycle(case, tol, min_cycles, max_cycles)
     assert res.periodic is periodic
     change = periodic_change(res.cycle_CV, res.cycle_CH, res.cycle_CM)
     assert (change < tol) is periodic and res.meta["change"] == change
+
+
+def _analytic_means(c):
+    """X+, Z+, M+ means of cycles 1..c of the fake (the transient halves every cycle)."""
+    m = np.array([transient_mean(k, N, R) for k in range(1, c + 1)])
+    return 0.2 * m, -(1.46 + 0.3 * m), -0.05 + 0.1 * m
+
+
+@pytest.mark.parametrize("rtol, atol, min_cycles", [
+    (0.02, 0.001, 2), (0.002, 0.0001, 2), (0.02, 0.001, 7), (0.5, 0.05, 2),
+])
+def test_settled_response_stops_when_the_response_is_known(case, rtol, atol, min_cycles):
+    """The run stops at the first cycle whose response (limit estimate minus
+    the reference) has an error within max(rtol |response|, atol), not before."""
+    reference = (-0.1, -1.26, 0.0)  # responses 0.1, -0.2, -0.05 at the limit
+    c = case.with_values(cfd={"min_cycles": min_cycles, "max_cycles": 30})
+    res = run(c, stop=SettledResponse(reference, rtol, atol))
+
+    def ok(n):
+        est = [estimate_limit(v) for v in _analytic_means(n)]
+        return all(e.error <= max(rtol * abs(e.value - r), atol)
+                   for e, r in zip(est, reference))
+
+    n = len(res.cycle_CV)
+    assert res.periodic and n >= min_cycles and ok(n)
+    assert n == max(min_cycles, 2) or not ok(n - 1)
+    stop = res.meta["stop"]
+    assert stop["rule"] == "response" and stop["settled"] is True
+    assert stop["reference"] == list(reference) and stop["rtol"] == rtol
+    # the limit is the analytic one (0, -1.46, -0.05) to within the stated error
+    for value, err, exact in zip(stop["limit"], stop["error"], (0.0, -1.46, -0.05)):
+        assert abs(value - exact) <= err
+
+
+def test_settled_response_takes_longer_for_a_tighter_tolerance(case):
+    c = case.with_values(cfd={"max_cycles": 30})
+    ref = (-0.1, -1.26, 0.0)
+    loose = run(c, stop=SettledResponse(ref, 0.05, 0.01))
+    tight = run(c, stop=SettledResponse(ref, 0.001, 1e-5))
+    assert len(loose.cycle_CV) < len(tight.cycle_CV) < 30
+
+
+def test_settled_response_at_max_cycles_is_not_periodic(case, tmp_path):
+    c = case.with_values(cfd={"max_cycles": 3})
+    res = run(c, stop=SettledResponse((0.0, -1.46, -0.05), 1e-6, 1e-9), out=tmp_path / "r.h5")
+    assert len(res.cycle_CV) == 3 and res.periodic is False
+    assert res.meta["stop"]["settled"] is False
+    assert read_record(tmp_path / "r.h5").periodic is False
+    with pytest.raises(ValueError):
+        SettledResponse((0.0, 1.0), 0.1, 0.1)
+    with pytest.raises(ValueError):
+        SettledResponse((0.0, 0.0, 0.0), 0.0, 0.0)
 
 
 def test_cycles_overrides_the_periodicity_test(case):

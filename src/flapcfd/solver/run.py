@@ -45,6 +45,7 @@ from flapcfd.config import ConfigError
 from flapcfd.io.fields import FieldWriter
 from flapcfd.io.runfile import HISTORY_KEYS, RunRecord, read_record, record_result, write_run
 from flapcfd.results import RunResult, cycle_means, periodic_change
+from flapcfd.settling import LimitEstimate, estimate_limit, settled, tolerance
 
 __all__ = [
     "Setup",
@@ -58,6 +59,7 @@ __all__ = [
     "StopCriterion",
     "FixedCycles",
     "PeriodicOrMaxCycles",
+    "SettledResponse",
     "run_case",
     "RunDiverged",
     "RunInterrupted",
@@ -338,7 +340,10 @@ class StepProgress(Observer):
         CV, CH, CM = (m[-1] for m in run.cycle_means())
         change = run.change()
         tol = run.case["cfd"]["periodic_tolerance"]
-        if c < 2:
+        describe = getattr(run.stop_rule, "describe", None)
+        if describe is not None:
+            flag = describe(run)
+        elif c < 2:
             flag = "periodicity is judged from cycle 2 on"
         else:
             flag = f"change {change:.2e} (tolerance {tol:g}) " + (
@@ -405,7 +410,14 @@ class FieldOutput(Observer):
 
 
 class StopCriterion(Protocol):
-    """When a run is complete; called at the end of every cycle."""
+    """When a run is complete; called at the end of every cycle.
+
+    A criterion that judges convergence in its own way may also define
+    ``settled(run) -> bool`` (the run's :attr:`CfdRun.periodic` flag then
+    means that), ``describe(run) -> str`` (the cycle line's verdict) and
+    ``meta(run) -> dict`` (added to the result's ``meta`` as ``stop``);
+    :class:`SettledResponse` does.
+    """
 
     def __call__(self, run: CfdRun) -> bool:
         """Whether ``run`` is complete."""
@@ -432,6 +444,70 @@ class PeriodicOrMaxCycles(StopCriterion):
         done = run.steps // run.spc
         cfd = run.case["cfd"]
         return done >= cfd["max_cycles"] or (done >= cfd["min_cycles"] and run.periodic)
+
+
+class SettledResponse(StopCriterion):
+    """Complete when the run's *response* has settled, or at ``cfd.max_cycles``.
+
+    The response is the limit of the run's per-beat means of X⁺ = C_H,
+    Z⁺ = −C_V, M⁺ = C_M (:func:`flapcfd.settling.estimate_limit`) minus
+    ``reference`` (e.g. the equilibrium's means, when the run is a point
+    of a series about it).  It has settled when each one's error estimate
+    is at most ``max(rtol |response|, atol)``
+    (:func:`flapcfd.settling.settled`), after at least ``cfd.min_cycles``
+    cycles.  The run's ``periodic`` flag then means settled.
+
+    Parameters
+    ----------
+    reference
+        (X⁺, Z⁺, M⁺) the response is measured from.
+    rtol, atol
+        Relative tolerance and absolute floor of each response.
+    """
+
+    def __init__(self, reference: Sequence[float], rtol: float, atol: float) -> None:
+        if len(reference) != 3:
+            raise ValueError("reference holds X+, Z+, M+")
+        if rtol < 0 or atol < 0 or (rtol == 0 and atol == 0):
+            raise ValueError(f"rtol = {rtol}, atol = {atol}: both >= 0, not both 0")
+        self.reference = tuple(float(v) for v in reference)
+        self.rtol, self.atol = float(rtol), float(atol)
+
+    def estimates(self, run: CfdRun) -> tuple[LimitEstimate, ...]:
+        """Limit estimates of X⁺, Z⁺, M⁺ from the run's cycle means."""
+        CV, CH, CM = run.cycle_means()
+        return tuple(estimate_limit(v) for v in (CH, -CV, CM))
+
+    def settled(self, run: CfdRun) -> bool:
+        """Whether every response is known to its tolerance (two cycles at least)."""
+        if run.steps // run.spc < 2:
+            return False
+        return settled(self.estimates(run), self.reference, self.rtol, self.atol)
+
+    def __call__(self, run: CfdRun) -> bool:
+        done = run.steps // run.spc
+        cfd = run.case["cfd"]
+        return done >= cfd["max_cycles"] or (done >= cfd["min_cycles"] and self.settled(run))
+
+    def describe(self, run: CfdRun) -> str:
+        """Each response with its error and tolerance, and the verdict."""
+        if run.steps // run.spc < 2:
+            return "the response is judged from cycle 2 on"
+        parts = []
+        for name, e, r in zip(("X+", "Z+", "M+"), self.estimates(run), self.reference):
+            resp = e.value - r
+            parts.append(f"{name} {resp:+.4f} +- {e.error:.1e} (tol "
+                         f"{tolerance(resp, self.rtol, self.atol):.1e}, {e.method})")
+        return ("response " + ", ".join(parts) + " "
+                + ("settled" if self.settled(run) else "not settled"))
+
+    def meta(self, run: CfdRun) -> dict[str, Any]:
+        """The rule, its tolerances and the final estimates (JSON-ready)."""
+        est = self.estimates(run) if run.steps >= run.spc else ()
+        return {"rule": "response", "reference": list(self.reference), "rtol": self.rtol,
+                "atol": self.atol, "settled": self.settled(run),
+                "limit": [e.value for e in est], "error": [e.error for e in est],
+                "method": [e.method for e in est]}
 
 
 class CfdRun:
@@ -506,6 +582,8 @@ class CfdRun:
         self.saved_step: int | None = None
         self.history = History()
         self._in_step = False
+        #: The stop criterion of the current (or last) :meth:`run`.
+        self.stop_rule: StopCriterion | None = None
         self.observers: list[Observer] = [StepProgress(progress_every),
                                           Checkpoints(checkpoint_every)]
         if fields_at:
@@ -581,7 +659,12 @@ class CfdRun:
 
     @property
     def periodic(self) -> bool:
-        """Whether the last two cycle means agree within ``cfd.periodic_tolerance``."""
+        """Whether the last two cycle means agree within
+        ``cfd.periodic_tolerance``, or, under a stop criterion with a
+        ``settled`` test (:class:`SettledResponse`), whether that holds."""
+        test = getattr(self.stop_rule, "settled", None)
+        if test is not None:
+            return bool(test(self))
         return self.change() < self.case["cfd"]["periodic_tolerance"]
 
     def record(self, status: str, with_state: bool = True) -> RunRecord:
@@ -613,7 +696,11 @@ class CfdRun:
 
     def result(self, status: str = "finished") -> RunResult:
         """Histories and cycle means as a :class:`RunResult`."""
-        meta = {} if self.out is None else {"path": str(self.out), "checkpoint": str(self.out)}
+        meta: dict[str, Any] = ({} if self.out is None else
+                                {"path": str(self.out), "checkpoint": str(self.out)})
+        describe = getattr(self.stop_rule, "meta", None)
+        if describe is not None:
+            meta["stop"] = describe(self)
         return record_result(self.record(status, with_state=False), **meta)
 
     # -- stepping ------------------------------------------------------------
@@ -717,6 +804,7 @@ class CfdRun:
         """
         if stop is None:
             stop = FixedCycles(cycles) if cycles is not None else PeriodicOrMaxCycles()
+        self.stop_rule = stop
 
         def note(line: str) -> None:
             print(line, file=sys.stderr, flush=True)
@@ -755,7 +843,8 @@ class CfdRun:
                 raise self._interrupted(self._in_step) from None
         for obs in self.observers:
             obs.finish(self)
-        state = "periodic" if self.periodic else "not periodic"
+        state = ("periodic" if self.periodic else "not periodic") if getattr(
+            stop, "settled", None) is None else ("settled" if self.periodic else "not settled")
         self.say(f"finished after {self.steps // self.spc} cycles ({state})"
                  + (f"; results in {self.out}" if self.out is not None else ""))
         return self.result()
@@ -778,8 +867,10 @@ def run_case(
     setup_factory: SetupFactory | None = None,
     motion: Any = None,
     threads: int = 0,
+    stop: StopCriterion | None = None,
 ) -> RunResult:
-    """Run a case through its kinematics until periodic (or for ``cycles``).
+    """Run a case through its kinematics until periodic (or for ``cycles``,
+    or until ``stop`` says it is complete).
 
     Parameters
     ----------
@@ -812,6 +903,9 @@ def run_case(
         The wing's motion, if not the case's kinematics (see :func:`make_setup`).
     threads : int
         Numba threads of the solver (0: all of numba's pool).
+    stop : StopCriterion, optional
+        When the run is complete (e.g. :class:`SettledResponse`); instead
+        of ``cycles`` and the periodicity test.
 
     Returns
     -------
@@ -822,6 +916,8 @@ def run_case(
     """
     if restart is not None and initial_flow is not None:
         raise ConfigError("give restart or initial_flow, not both")
+    if stop is not None and cycles is not None:
+        raise ConfigError("give cycles or stop, not both")
     if out is None and restart is not None:
         out = restart
     r = CfdRun(case, level, out=out, progress=progress, progress_every=progress_every,
@@ -832,4 +928,4 @@ def run_case(
         r.restart(restart)
     elif initial_flow is not None:
         r.start_from(initial_flow)
-    return r.run(cycles)
+    return r.run(cycles, stop=stop)
