@@ -131,7 +131,7 @@ def test_a_typo_leaves_no_debris(case_file, tmp_path, capsys):
 def test_a_pipeline_failing_before_its_first_result_removes_its_file(hoverfly_case, tmp_path,
                                                                     case_file, capsys):
     class Broken(AnalyticAero):
-        def evaluate(self, point, restart=None, progress=None, threads=0):
+        def evaluate(self, point, restart=None, progress=None, threads=0, target=None):
             raise ConfigError("the first evaluation fails")
 
     out = tmp_path / "r.h5"

@@ -45,7 +45,7 @@ class Counting:
         self.name, self.description = model.name, model.description
         self.points = []
 
-    def evaluate(self, point, restart=None, progress=None, threads=0):
+    def evaluate(self, point, restart=None, progress=None, threads=0, target=None):
         self.points.append(point)
         self.threads = threads
         return self.model.evaluate(point, restart, progress)
@@ -327,7 +327,7 @@ class FailingAfter(Counting):
         super().__init__(model)
         self.n = n
 
-    def evaluate(self, point, restart=None, progress=None, threads=0):
+    def evaluate(self, point, restart=None, progress=None, threads=0, target=None):
         if len(self.points) == self.n:
             raise RuntimeError("killed")
         return super().evaluate(point, restart, progress)

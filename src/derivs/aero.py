@@ -33,6 +33,7 @@ from flapcfd.case import Case, physics_signature
 from flapcfd.config import ConfigError
 from flapcfd.io.h5 import DamagedError
 from flapcfd.results import RunResult, cycle_means
+from flapcfd.settling import ResponseTarget
 
 from derivs.problem import FORCES, VARIABLES, EvalPoint, derivative_name, kinematics_for
 
@@ -63,7 +64,13 @@ class AeroModel(Protocol):
     it); a model that writes one puts its path in
     ``RunResult.meta["checkpoint"]``.  ``progress`` receives one line of text
     at a time; ``threads`` is the evaluation's share of numba's threads
-    (models that run no kernels ignore it).  :meth:`settings` returns what fixes the model's answers
+    (models that run no kernels ignore it).  ``target``, when given, is what
+    the point is used for: the response (cycle means minus
+    ``target.reference``) a series needs settled to ``target.rtol`` with the
+    floor ``target.atol``; a model whose runs approach their periodic state
+    beat by beat (the CFD) runs until then
+    (:class:`flapcfd.solver.run.SettledResponse`), others ignore it.
+    :meth:`settings` returns what fixes the model's answers
     besides the point (level, solver settings, parameters),
     JSON-serialisable: runs stored under other settings are never reused.
     """
@@ -73,7 +80,7 @@ class AeroModel(Protocol):
 
     def evaluate(
         self, point: EvalPoint, restart: str | None = None, progress: ProgressFn | None = None,
-        threads: int = 0,
+        threads: int = 0, target: ResponseTarget | None = None,
     ) -> RunResult:
         """Cycle-mean forces and histories at ``point``, run until periodic,
         on ``threads`` numba threads (0: all; :mod:`flapcfd.threads`)."""
@@ -208,9 +215,10 @@ class AnalyticAero:
 
     def evaluate(
         self, point: EvalPoint, restart: str | None = None, progress: ProgressFn | None = None,
-        threads: int = 0,
+        threads: int = 0, target: ResponseTarget | None = None,
     ) -> RunResult:
-        """Synthetic periodic histories whose cycle means are :meth:`forces`.
+        """Synthetic periodic histories whose cycle means are :meth:`forces`
+        (``restart``, ``threads`` and ``target`` are ignored: periodic at once).
 
         The shapes (two lift peaks per beat, a horizontal force and moment
         reversing with the half-strokes) only look like flapping-wing
@@ -261,8 +269,12 @@ class CFDAero:
     name = "cfd"
     description = "CFD: the flapcfd Navier-Stokes solver, one periodic run per point"
 
-    def __init__(self, case: Case, level: str | None, workdir: Path) -> None:
+    def __init__(self, case: Case, level: str | None, workdir: Path,
+                 setup_factory: Any = None) -> None:
         self.level = level or case["cfd"]["level"]
+        #: ``flapcfd.solver.run.SetupFactory`` of the runs (``None``: the
+        #: real grid and solver; tests pass a stand-in solver).
+        self.setup_factory = setup_factory
         self.case = case.with_values(cfd={"level": self.level})
         self.workdir = Path(workdir)
         self._ref_Phi = math.radians(case["kinematics"]["stroke_amplitude_deg"])
@@ -290,18 +302,23 @@ class CFDAero:
 
     def evaluate(
         self, point: EvalPoint, restart: str | None = None, progress: ProgressFn | None = None,
-        threads: int = 0,
+        threads: int = 0, target: ResponseTarget | None = None,
     ) -> RunResult:
-        """Run the CFD at ``point`` until periodic, from the flow in ``restart``
-        (or from rest), or on from this point's own checkpoint if an earlier
-        attempt was cut short; on ``threads`` numba threads (0: all)."""
+        """Run the CFD at ``point`` until periodic, or with a ``target`` until
+        its response has settled (:class:`flapcfd.solver.run.SettledResponse`),
+        from the flow in ``restart`` (or from rest), or on from this point's
+        own checkpoint if an earlier attempt was cut short; on ``threads``
+        numba threads (0: all)."""
         from flapcfd.solver import run  # the solver (numba) only when a CFD run is asked for
 
         self.workdir.mkdir(parents=True, exist_ok=True)
         out = self.run_file(point)
         case = self.case_for(point)
         common = dict(level=self.level, out=out, progress=progress,
-                      motion=kinematics_for(self.case, point), threads=threads)
+                      motion=kinematics_for(self.case, point), threads=threads,
+                      stop=None if target is None else run.SettledResponse.from_target(target))
+        if self.setup_factory is not None:
+            common["setup_factory"] = self.setup_factory
         if out.exists():
             try:
                 return self._run(run, point, out, case, dict(restart=out, **common))

@@ -18,6 +18,7 @@ from typing import Any
 from flapcfd.case import Case
 from flapcfd.wing.quasisteady import QuasiSteadyModel
 from flapcfd.results import RunResult
+from flapcfd.settling import ResponseTarget
 
 from derivs.aero import ProgressFn
 
@@ -50,10 +51,11 @@ class QuasiSteadyAero:
 
     def evaluate(
         self, point: EvalPoint, restart: str | None = None, progress: ProgressFn | None = None,
-        threads: int = 0,
+        threads: int = 0, target: ResponseTarget | None = None,
     ) -> RunResult:
         """One periodic cycle at ``point`` flying :func:`derivs.problem.kinematics_for`
-        (``restart`` and ``threads`` are ignored: no memory, no kernels)."""
+        (``restart``, ``threads`` and ``target`` are ignored: no memory, no
+        kernels, periodic at once)."""
         result = self.model.evaluate(kinematics_for(self.case, point))
         if progress is not None:
             progress(f"quasi-steady: X+ {result.X:+.5f}, Z+ {result.Z:+.5f}, M+ {result.M:+.5f}")

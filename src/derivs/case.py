@@ -131,6 +131,17 @@ DERIVS_SCHEMA: dict[str, Table] = {
                 "included); each series needs at least this many offsets", default=2,
                 lo=1, hi=5,
             ),
+            "response_rtol": F(
+                "float", "a series run (CFD) ends when its response, the limit of its per-beat "
+                "means of X+, Z+, M+ minus the equilibrium's, is known to this fraction of "
+                "itself (flapcfd.settling; docs/pipeline.md, 'When a run ends'), or at "
+                "cfd.max_cycles", default=0.02, lo=0, hi=1, hi_open=True,
+            ),
+            "response_atol": F(
+                "float", "absolute floor of that tolerance, for responses near zero: at the "
+                "smallest default offsets it is 0.02-0.03 on a derivative", default=0.001,
+                lo=0, hi=1,
+            ),
         },
         optional=True,
     ),
@@ -207,10 +218,14 @@ def _analysis_settings(t: dict[str, Any], source: str) -> AnalysisSettings:
 @dataclass(frozen=True)
 class SeriesSettings:
     """The ``[series]`` table in code units: offsets of every variable of
-    :data:`derivs.problem.VARIABLES` (U, q t_w, radians), sorted, and the fit order."""
+    :data:`derivs.problem.VARIABLES` (U, q t_w, radians), sorted, the fit
+    order, and the tolerance of each series run's response (relative, and
+    its absolute floor)."""
 
     offsets: dict[str, tuple[float, ...]]
     fit_order: int = 2
+    response_rtol: float = 0.02
+    response_atol: float = 0.001
 
     @classmethod
     def from_table(cls, t: dict[str, Any], source: str) -> SeriesSettings:
@@ -232,7 +247,12 @@ class SeriesSettings:
                     f"(series.fit_order) needs at least {order}")
             scale = math.pi / 180.0 if key.endswith("_deg") else 1.0
             offsets[var] = tuple(sorted(v * scale for v in vals))
-        return cls(offsets=offsets, fit_order=order)
+        rtol, atol = t["response_rtol"], t["response_atol"]
+        if rtol == 0.0 and atol == 0.0:
+            raise ConfigError(
+                f"{source}: series.response_rtol and series.response_atol are both 0: no "
+                "response would ever count as settled; give at least one of them > 0")
+        return cls(offsets=offsets, fit_order=order, response_rtol=rtol, response_atol=atol)
 
     @property
     def n_points(self) -> int:

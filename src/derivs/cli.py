@@ -164,6 +164,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
             raise ConfigError(f"{opt}: {exc}") from None
     out = Path(args.out) if args.out else default_output(dcase.name, args.aero, args.level)
     check_output(out, FORMAT, force=args.force, what="derivs results file")
+    if args.compare:  # read before anything is written: a bad file stops here
+        from derivs.resultsfile import load_derivative_set
+
+        if Path(args.compare).resolve() == out.resolve():
+            raise ConfigError(f"--compare {args.compare}: is the --out file itself")
+        load_derivative_set(args.compare)
     runs_dir = out.with_suffix(".runs")
     check_output(runs_dir, None, folder=True, option="--out")
     if args.force and rank == 0 and out.exists() and file_format(out) != FORMAT:
@@ -174,7 +180,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(_cfd_plan(dcase, comm), file=sys.stderr, flush=True)
     log = (lambda line: None) if args.quiet else log_stderr
     try:
-        result = run_pipeline(dcase, model, out, comm=comm, log=log)
+        result = run_pipeline(dcase, model, out, comm=comm, log=log, compare=args.compare)
     except (StoreLockedError, StoreMismatchError, TrimError, PipelineError,
             EvaluationFailed) as exc:
         if rank == 0:
@@ -285,6 +291,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="results HDF5 file, also the run store a killed run resumes from "
                         "(default: results/<case>-<aero>[-<level>].h5)")
     r.add_argument("--json", action="store_true", help="print a JSON summary to stdout")
+    r.add_argument("--compare", metavar="OTHER",
+                   help="another grid level's results file (or a derivative set): each "
+                   "derivative's change from it is the 'level' part of its error bar "
+                   "(a finished --out is only replayed, in seconds)")
     r.add_argument("--force", action="store_true",
                    help="replace an --out file of another kind (not a derivs results file)")
     r.set_defaults(func=_cmd_run)

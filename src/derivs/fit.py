@@ -3,6 +3,7 @@ equilibrium (docs/method.md §9)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +20,15 @@ class PolyFit:
     ``stderr`` the standard error of a_1 from the residual variance
     (SSR / (n − order − 1)) and the normal equations, ``nan`` when the fit
     has no degrees of freedom left (it then passes through every point).
+    ``weights`` are the slope's weights, a_1 = Σ w_i y_i (a least-squares
+    fit is linear in y), so that errors of the points carry into the slope.
+
+    :attr:`slope_error` is what the error budget takes as the fit's part
+    (docs/pipeline.md, "Error bars"): ``stderr``, except for a straight
+    line through three points symmetric about 0 (the 3-point central
+    difference), whose one residual degree of freedom measures only the
+    curvature, which does not enter a central difference: ``nan`` there (its
+    error, the cubic term h² f‴/6, cannot be told from three points).
     """
 
     order: int
@@ -27,6 +37,19 @@ class PolyFit:
     y: np.ndarray
     residual_rms: float
     stderr: float
+    weights: np.ndarray
+
+    @property
+    def central_difference(self) -> bool:
+        """A straight line through three points symmetric about 0."""
+        xs = np.sort(self.x)
+        return (self.order == 1 and self.x.size == 3
+                and bool(np.allclose(xs, -xs[::-1], rtol=0, atol=1e-12 * np.max(np.abs(xs)))))
+
+    @property
+    def slope_error(self) -> float:
+        """The fit's part of the slope's error (see the class doc)."""
+        return math.nan if self.central_difference else self.stderr
 
     @property
     def derivative(self) -> float:
@@ -69,6 +92,7 @@ def fit_polynomial(x: np.ndarray, y: np.ndarray, order: int) -> PolyFit:
     c_scaled, *_ = np.linalg.lstsq(V, y, rcond=None)
     powers = scale ** np.arange(p)
     coefficients = c_scaled / powers
+    weights = np.linalg.pinv(V)[1] / scale
     resid = y - V @ c_scaled
     ssr = float(resid @ resid)
     if n > p:
@@ -77,4 +101,4 @@ def fit_polynomial(x: np.ndarray, y: np.ndarray, order: int) -> PolyFit:
     else:
         stderr = float("nan")
     return PolyFit(order=order, coefficients=coefficients, x=x, y=y,
-                   residual_rms=float(np.sqrt(ssr / n)), stderr=stderr)
+                   residual_rms=float(np.sqrt(ssr / n)), stderr=stderr, weights=weights)

@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from flapcfd.results import RunResult
+from flapcfd.settling import ResponseTarget
 from flapcfd.threads import pool_size
 
 from derivs.aero import AeroModel, EvaluationFailed
@@ -69,6 +70,12 @@ OnDone = Callable[[EvalPoint, str, RunResult, float, int], None]
 RestartFor = Callable[[EvalPoint], "str | None"]
 
 
+def _target(target: ResponseTarget | None) -> dict[str, Any]:
+    """``evaluate``'s ``target`` keyword, left out when there is none (so a
+    model written before targets existed still serves the trim)."""
+    return {} if target is None else {"target": target}
+
+
 class SerialExecutor:
     """Evaluates the points of a batch one after another in this process."""
 
@@ -78,14 +85,15 @@ class SerialExecutor:
         self.model = model
         self.log = log
 
-    def run(self, tasks: Sequence[Task], restart_for: RestartFor, on_done: OnDone) -> None:
+    def run(self, tasks: Sequence[Task], restart_for: RestartFor, on_done: OnDone,
+            target: ResponseTarget | None = None) -> None:
         """Evaluate every task on the whole thread pool, calling ``on_done``
-        as each finishes."""
+        as each finishes; ``target`` goes to every evaluation."""
         for point, label in tasks:
             t0 = time.monotonic()
             result = self.model.evaluate(point, restart_for(point),
                                          progress=lambda line: self.log(f"    {label}: {line}"),
-                                         threads=pool_size())
+                                         threads=pool_size(), **_target(target))
             on_done(point, label, result, time.monotonic() - t0, 0)
 
     def close(self) -> None:
@@ -135,13 +143,13 @@ class MPIExecutor:
             task = comm.recv(source=0, tag=_TAG_TASK)
             if task is None:
                 return
-            point, label, restart, threads = task
+            point, label, restart, threads, target = task
             t0 = time.monotonic()
             try:
                 result = self.model.evaluate(
                     point, restart, progress=lambda line: self.log(f"    [rank {self.rank}] "
                                                                    f"{label}: {line}"),
-                    threads=threads)
+                    threads=threads, **_target(target))
                 msg = ("ok", point, label, result, time.monotonic() - t0)
             except EvaluationFailed as exc:  # its message says all
                 msg = ("error", point, label, str(exc), 0.0)
@@ -150,8 +158,10 @@ class MPIExecutor:
             comm.send(msg, dest=0, tag=_TAG_RESULT)
 
     # -- rank 0 ----------------------------------------------------------------
-    def run(self, tasks: Sequence[Task], restart_for: RestartFor, on_done: OnDone) -> None:
-        """Evaluate every task over all ranks, calling ``on_done`` as each finishes."""
+    def run(self, tasks: Sequence[Task], restart_for: RestartFor, on_done: OnDone,
+            target: ResponseTarget | None = None) -> None:
+        """Evaluate every task over all ranks, calling ``on_done`` as each
+        finishes; ``target`` goes to every evaluation."""
         from mpi4py import MPI
 
         queue: deque[Task] = deque(tasks)
@@ -169,7 +179,8 @@ class MPIExecutor:
                 rank = idle.pop()
                 point, label = queue.popleft()
                 n = threads(len(busy))
-                self.comm.send((point, label, restart_for(point), n), dest=rank, tag=_TAG_TASK)
+                self.comm.send((point, label, restart_for(point), n, target), dest=rank,
+                               tag=_TAG_TASK)
                 busy[rank] = label
                 self.log(f"[derivs] {label}: rank {rank}, {n} thread(s)")
 
@@ -201,7 +212,8 @@ class MPIExecutor:
                     self.log(f"[derivs] {label}: rank 0, {n} thread(s)")
                     t0 = time.monotonic()
                     result = self.model.evaluate(point, restart_for(point),
-                                                 progress=own_progress(label), threads=n)
+                                                 progress=own_progress(label), threads=n,
+                                                 **_target(target))
                     on_done(point, label, result, time.monotonic() - t0, 0)
                 elif busy:
                     time.sleep(0.01)

@@ -30,6 +30,7 @@ from typing import Any
 
 from flapcfd.case import Case
 from flapcfd.results import RunResult
+from flapcfd.settling import ResponseTarget
 
 from derivs._version import summary_header
 from derivs.aero import AeroModel
@@ -39,7 +40,8 @@ from derivs.resultsfile import open_results, read_equilibrium, write_equilibrium
 from derivs.case import DerivsCase
 from derivs.derivset import DerivativeSet
 from derivs.linear import LinearAnalysis, analyze
-from derivs.series import Series, build_series, derivative_set, series_points
+from derivs.series import Series, build_series, derivative_set, run_limits, series_points
+from derivs.uncertainty import Uncertainty, derivative_uncertainty
 from derivs.store import RunStore
 from derivs.trim import Equilibrium, TrimError, trim, trim_request
 
@@ -140,9 +142,10 @@ class Evaluator:
         self.n_evaluated = 0
         self.n_reused = 0
 
-    def __call__(self, points: Sequence[EvalPoint],
-                 labels: Sequence[str] | None = None) -> list[RunResult]:
-        """Results of ``points`` (in order), evaluating those not finished yet."""
+    def __call__(self, points: Sequence[EvalPoint], labels: Sequence[str] | None = None,
+                 target: ResponseTarget | None = None) -> list[RunResult]:
+        """Results of ``points`` (in order), evaluating those not finished yet
+        (with ``target``, what their responses are judged against)."""
         labels = labels or [f"trim at {p.describe()}" for p in points]
         pending: list[Task] = []
         reused = 0
@@ -160,7 +163,7 @@ class Evaluator:
             self.n_reused += reused
             self.progress.reused(reused, self.store.path)
         if pending:
-            self.executor.run(pending, self.store.nearest_restart, self._done)
+            self.executor.run(pending, self.store.nearest_restart, self._done, target=target)
         return [self.results[p.key()] for p in points]
 
     def _done(self, point: EvalPoint, label: str, result: RunResult, wall: float,
@@ -192,6 +195,8 @@ class PipelineResult:
     analysis : LinearAnalysis
     n_evaluated, n_reused : int
         Evaluations made by this pipeline and taken from the store.
+    uncertainty : Uncertainty or None
+        The derivatives' and the modes' error bars (:mod:`derivs.uncertainty`).
     """
 
     case_name: str
@@ -204,12 +209,15 @@ class PipelineResult:
     analysis: LinearAnalysis
     n_evaluated: int
     n_reused: int
+    uncertainty: Uncertainty | None = None
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready: the linear analysis's summary plus ``equilibrium``,
-        ``derivatives`` (``stability``, ``control`` by name), ``fits``
-        (residual and standard error of each derivative) and the
-        evaluation counts."""
+        ``derivatives`` (``stability``, ``control`` by name, ``uncertainty``
+        by name in the derivatives' units, ``uncertainty_parts``, ``by_beat``,
+        ``uncertainty_combination``, ``compare``), ``fits`` (residual,
+        standard error and beat-convergence error of each derivative), each
+        mode's ``uncertainty`` and the evaluation counts."""
         out = {**summary_header("derivs-run-summary"), **self.analysis.summary()}
         fits: dict[str, Any] = {}
         for s in self.series.values():
@@ -223,6 +231,14 @@ class PipelineResult:
             "fits": fits,
             "evaluations": {"evaluated": self.n_evaluated, "reused": self.n_reused},
         })
+        if self.uncertainty is not None:
+            u = self.uncertainty.summary(self.derivatives.wingbeat_frequency_hz)
+            out["derivatives"].update({
+                "uncertainty": u["total"], "uncertainty_parts": u["parts"],
+                "uncertainty_combination": u["combination"], "by_beat": u["by_beat"],
+                "compare": u["compare"]})
+            for mode, mu in zip(out["modes"], u["modes"]):
+                mode["uncertainty"] = mu
         return out
 
     def to_json(self, indent: int | None = 2) -> str:
@@ -353,7 +369,8 @@ def _make_executor(comm: Any | None, model: AeroModel, log: Log) -> SerialExecut
 
 
 def run_pipeline(dcase: DerivsCase, model: AeroModel, out: str | Path, *,
-                 comm: Any | None = None, log: Log = log_stderr) -> PipelineResult | None:
+                 comm: Any | None = None, log: Log = log_stderr,
+                 compare: str | Path | None = None) -> PipelineResult | None:
     """Trim, series, fits, derivatives and linear analysis of a case.
 
     Parameters
@@ -371,6 +388,9 @@ def run_pipeline(dcase: DerivsCase, model: AeroModel, out: str | Path, *,
         this function; only rank 0 gets the result.
     log
         Receives the progress lines.
+    compare
+        Another grid level's results file (or a derivative set): the change
+        of each derivative from it is the ``level`` part of its error bar.
 
     Returns
     -------
@@ -394,13 +414,14 @@ def run_pipeline(dcase: DerivsCase, model: AeroModel, out: str | Path, *,
         executor.serve()
         return None
     try:
-        return _run(dcase, model, out, executor, log)
+        return _run(dcase, model, out, executor, log, compare)
     finally:
         executor.close()
 
 
 def _run(dcase: DerivsCase, model: AeroModel, out: Path,
-         executor: SerialExecutor | MPIExecutor, log: Log) -> PipelineResult:
+         executor: SerialExecutor | MPIExecutor, log: Log,
+         compare: str | Path | None = None) -> PipelineResult:
     case = dcase.case
     ref = case.ref
     n_series = dcase.series.n_points
@@ -435,7 +456,11 @@ def _run(dcase: DerivsCase, model: AeroModel, out: Path,
         tasks = series_order(pts, eq.point)
         flat = [p for _, p in tasks]
         labels = [f"series {var} {_offset_text(var, p, eq.point)}" for var, p in tasks]
-        results = evaluate(flat, labels)
+        eq_limits = run_limits(eq.result)
+        target = ResponseTarget(reference=tuple(eq_limits[f].value for f in ("X", "Z", "M")),
+                                rtol=dcase.series.response_rtol,
+                                atol=dcase.series.response_atol)
+        results = evaluate(flat, labels, target=target)
         by_key = dict(zip((p.key() for p in flat), results))
         series = {var: build_series(var, eq.point, eq.result, pts[var],
                                     [by_key[p.key()] for p in pts[var]], dcase.series.fit_order)
@@ -444,11 +469,18 @@ def _run(dcase: DerivsCase, model: AeroModel, out: Path,
                               description=f"derivatives of {case.name} from the {model.name} "
                                           "model by the derivs pipeline",
                               source=f"{out}:derivatives")
+        other = None
+        if compare is not None:
+            from derivs.resultsfile import load_derivative_set
+
+            other = load_derivative_set(compare)
         result = PipelineResult(
             case_name=case.name, case_source=case.source, model_name=model.name,
             out=out, equilibrium=eq, series=series, derivatives=dset,
             analysis=analyze(dset, dcase.analysis), n_evaluated=evaluate.n_evaluated,
             n_reused=evaluate.n_reused,
+            uncertainty=derivative_uncertainty(series, dset, other,
+                                               "" if compare is None else str(compare)),
         )
         with store.transaction() as f:
             write_pipeline(f, result)

@@ -16,6 +16,7 @@ Every group of the file is written and read here, and nowhere else
   :func:`read_derivative_set_h5`, :func:`load_derivative_set`);
 - ``linear/`` (:func:`write_linear`, :func:`read_linear`,
   :func:`stored_settings`);
+- ``uncertainty/`` (:func:`write_uncertainty`, :func:`read_uncertainty`);
 - whole files: :func:`open_results`, :func:`write_results` (``derivs
   analyze``), :func:`write_pipeline` (the pipeline's last write).
 
@@ -64,10 +65,12 @@ from derivs.linear.response import Response
 from derivs.linear.settings import AnalysisSettings
 from derivs.problem import CONTROLS, FORCES, STATES, VARIABLE_INFO, EvalPoint, derivative_name
 from derivs.trim import CONDITIONS, UNKNOWNS, Equilibrium
+from derivs.uncertainty import DERIVATIVE_NAMES, PARTS, derivative_units
 
 if TYPE_CHECKING:  # the pipeline and the series write through this module
     from derivs.pipeline import PipelineResult
     from derivs.series import Series
+    from derivs.uncertainty import Uncertainty  # noqa: F401
 
 __all__ = [
     "FORMAT",
@@ -106,6 +109,9 @@ __all__ = [
     "stored_settings",
     "write_results",
     "write_pipeline",
+    "StoredUncertainty",
+    "write_uncertainty",
+    "read_uncertainty",
 ]
 
 FORMAT = "derivs-results"
@@ -113,7 +119,7 @@ _WHAT = "derivs results file"
 #: Datasets of ``runs/<key>/``.
 _HISTORIES = ("t", "CV", "CH", "CM", "cycle_CV", "cycle_CH", "cycle_CM")
 #: The groups the pipeline's last write replaces.
-_OUTCOME = ("equilibrium", "series", "fits", "derivatives", "linear")
+_OUTCOME = ("equilibrium", "series", "fits", "derivatives", "linear", "uncertainty")
 
 
 # ---------------------------------------------------------------------------
@@ -147,7 +153,7 @@ def read_root(f: h5py.File) -> dict[str, str]:
 
 
 #: The groups of a results file, in the order the schema documents them.
-GROUPS = ("derivatives", "linear", "runs", "equilibrium", "series", "fits")
+GROUPS = ("derivatives", "linear", "runs", "equilibrium", "series", "fits", "uncertainty")
 
 
 def holds(f: h5py.File, group: str) -> bool:
@@ -453,7 +459,8 @@ def read_equilibrium(f: h5py.File) -> StoredEquilibrium | None:
 
 @dataclass(frozen=True)
 class StoredSeries:
-    """One ``series/<variable>/`` group."""
+    """One ``series/<variable>/`` group (``errors``, ``beats`` and
+    ``n_beats`` are ``None`` in files written before they were kept)."""
 
     variable: str
     label: str
@@ -464,6 +471,9 @@ class StoredSeries:
     Z: np.ndarray
     M: np.ndarray
     keys: list[str]
+    errors: dict[str, np.ndarray] | None = None
+    beats: dict[str, np.ndarray] | None = None
+    n_beats: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -499,6 +509,17 @@ def write_series(f: h5py.File, series: Mapping[str, Series]) -> None:
         group.create_dataset("key", data=list(s.keys), dtype=h5py.string_dtype())
         group["key"].attrs["units"] = "text (the run's key in runs/)"
         for force in FORCES:
+            unit = "1 (" + {"X": "X+", "Z": "Z+", "M": "M+"}[force] + ")"
+            e = group.create_dataset(f"{force}_error", data=s.errors[force])
+            e.attrs["units"] = unit
+            e.attrs["doc"] = "error bound of each point's limit estimate (flapcfd.settling)"
+            b = group.create_dataset(f"{force}_beats", data=s.beats[force])
+            b.attrs["units"] = unit
+            b.attrs["doc"] = ("per-beat means (rows: offsets, columns: beats 1, 2, ...); a run "
+                              "that ended earlier keeps its last beat, the equilibrium its limit")
+        nb = group.create_dataset("n_beats", data=s.n_beats)
+        nb.attrs["units"] = "wing beats (completed cycles of each run)"
+        for force in FORCES:
             fit = s.fits[force]
             g = fg.create_group(derivative_name(force, s.variable))
             g.attrs["series"] = s.variable
@@ -507,6 +528,7 @@ def write_series(f: h5py.File, series: Mapping[str, Series]) -> None:
             g.attrs["derivative"] = fit.derivative
             g.attrs["residual_rms"] = fit.residual_rms
             g.attrs["stderr"] = fit.stderr
+            g.attrs["slope_error"] = fit.slope_error
             g.attrs["units"] = "1/rad" if unit == "rad" else "1"  # u+, w+, q+ are ratios
             c = g.create_dataset("coefficients", data=fit.coefficients)
             c.attrs["doc"] = "a_0 .. a_order of sum a_k x^k, x the offset from equilibrium"
@@ -526,6 +548,9 @@ def read_series(f: h5py.File) -> dict[str, StoredSeries]:
             units=h5_text(g.attrs["units"]), fit_order=int(g.attrs["fit_order"]),
             offset=g["offset"][()], X=g["X"][()], Z=g["Z"][()], M=g["M"][()],
             keys=list(g["key"].asstr()[()]),
+            errors={f: g[f"{f}_error"][()] for f in FORCES} if "X_error" in g else None,
+            beats={f: g[f"{f}_beats"][()] for f in FORCES} if "X_beats" in g else None,
+            n_beats=g["n_beats"][()] if "n_beats" in g else None,
         )
     return out
 
@@ -859,6 +884,101 @@ def stored_settings(path: str | Path) -> AnalysisSettings | None:
 
 
 # ---------------------------------------------------------------------------
+# uncertainty/
+
+
+@dataclass(frozen=True)
+class StoredUncertainty:
+    """What ``uncertainty/`` holds (see :class:`derivs.uncertainty.Uncertainty`).
+
+    ``parts`` and ``total`` by derivative name; ``by_beat`` by name (beats
+    1 … ``n_beats``); ``modes`` one dict per mode with ``error_real``,
+    ``error_imag``, ``period_error``, ``time_to_double_error``,
+    ``time_to_half_error`` (wing beats, ``nan`` where none) and
+    ``stability_uncertain``.
+    """
+
+    names: list[str]
+    total: dict[str, float]
+    parts: dict[str, dict[str, float]]
+    by_beat: dict[str, np.ndarray]
+    modes: list[dict[str, Any]]
+    combination: str
+    compare: str
+    compare_name: str
+
+
+_MODE_ERRORS = ("error_real", "error_imag", "period_error", "time_to_double_error",
+                "time_to_half_error")
+
+
+def write_uncertainty(f: h5py.File, u: Uncertainty) -> None:
+    """Write (or replace) ``uncertainty/``: the error bar of every
+    derivative, its parts, each derivative by beat and the modes' error bars."""
+    g = _replace_group(f, "uncertainty")
+    names = list(DERIVATIVE_NAMES)
+    units = [derivative_units(n) for n in names]
+    g.attrs["combination"] = u.combination
+    g.attrs["parts"] = list(PARTS)
+    g.attrs["compare"] = u.compare
+    g.attrs["compare_name"] = u.compare_name
+    ds = g.create_dataset("names", data=names, dtype=h5py.string_dtype())
+    ds.attrs["units"] = "text (the derivatives, in the order of every array here)"
+    ds = g.create_dataset("total", data=np.array([u.total[n] for n in names]))
+    ds.attrs["units"] = units
+    ds.attrs["doc"] = "error bar of each derivative: " + u.combination
+    docs = {"beats": "beat convergence: sum |w_i| e_i of the fit's slope weights and the "
+                     "points' limit errors",
+            "fit": "the fit's standard error of the slope (nan: a 3-point central difference)",
+            "level": "|D - D_other| from the compared grid level (nan: none compared)"}
+    for part in PARTS:
+        ds = g.create_dataset(part, data=np.array([u.parts[part][n] for n in names]))
+        ds.attrs["units"] = units
+        ds.attrs["doc"] = docs[part]
+    bb = g.create_dataset("by_beat", data=u.by_beat_array())
+    bb.attrs["rows"] = names
+    bb.attrs["units"] = units
+    bb.attrs["doc"] = ("each derivative recomputed from each beat's means (columns: beats "
+                       "1, 2, ...)")
+    beat = g.create_dataset("beat", data=np.arange(1, u.n_beats + 1, dtype=np.int64))
+    beat.attrs["units"] = "wing beats (from the start of each run)"
+    mg = g.create_group("modes")
+    mg["index"] = np.array([m.index for m in u.modes], dtype=np.int64)
+    mg["index"].attrs["units"] = "1 (1-based mode number, as in linear/modes)"
+    mg["eigenvalue"] = np.array([m.eigenvalue for m in u.modes], dtype=complex)
+    mg["eigenvalue"].attrs["units"] = "1/wing beat"
+    for key in _MODE_ERRORS:
+        mg[key] = np.array([getattr(m, key) for m in u.modes], dtype=float)
+        mg[key].attrs["units"] = "1/wing beat" if key.startswith("error") else "wing beats"
+    mg["stability_uncertain"] = np.array([m.stability_uncertain for m in u.modes])
+    mg["stability_uncertain"].attrs["units"] = "bool"
+    seal(g)
+
+
+def read_uncertainty(f: h5py.File) -> StoredUncertainty | None:
+    """``uncertainty/``, or ``None`` in a file without it."""
+    if "uncertainty" not in f:
+        return None
+    g = f["uncertainty"]
+    verify(g)
+    names = list(g["names"].asstr()[()])
+    parts = [h5_text(p) for p in g.attrs["parts"]]
+    bb = g["by_beat"][()]
+    mg = g["modes"]
+    modes = [{"index": int(mg["index"][i]), "eigenvalue": complex(mg["eigenvalue"][i]),
+              **{k: float(mg[k][i]) for k in _MODE_ERRORS},
+              "stability_uncertain": bool(mg["stability_uncertain"][i])}
+             for i in range(mg["index"].shape[0])]
+    return StoredUncertainty(
+        names=names, total=dict(zip(names, map(float, g["total"][()]))),
+        parts={p: dict(zip(names, map(float, g[p][()]))) for p in parts},
+        by_beat={n: bb[i] for i, n in enumerate(names)}, modes=modes,
+        combination=h5_text(g.attrs["combination"]), compare=h5_text(g.attrs["compare"]),
+        compare_name=h5_text(g.attrs["compare_name"]),
+    )
+
+
+# ---------------------------------------------------------------------------
 # whole files
 
 
@@ -882,8 +1002,8 @@ def write_results(path: str | Path, dset: DerivativeSet, analysis: LinearAnalysi
 def write_pipeline(f: h5py.File, result: PipelineResult) -> None:
     """The pipeline's last write: the root attributes ``derivs_version``,
     ``case_name``, ``case_source``, ``aero_model`` and ``equilibrium/``,
-    ``series/``, ``fits/``, ``derivatives/``, ``linear/`` (replacing earlier
-    ones) into an open, writable results file."""
+    ``series/``, ``fits/``, ``derivatives/``, ``linear/``, ``uncertainty/``
+    (replacing earlier ones) into an open, writable results file."""
     for name in _OUTCOME:
         if name in f:
             del f[name]
@@ -895,3 +1015,5 @@ def write_pipeline(f: h5py.File, result: PipelineResult) -> None:
     write_series(f, result.series)
     write_derivatives(f, result.derivatives)
     write_linear(f, result.analysis)
+    if result.uncertainty is not None:
+        write_uncertainty(f, result.uncertainty)

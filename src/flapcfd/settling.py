@@ -52,6 +52,7 @@ __all__ = [
     "RATIO_FLOOR",
     "RATIO_CAP",
     "LimitEstimate",
+    "ResponseTarget",
     "estimate_limit",
     "settled",
     "tolerance",
@@ -99,6 +100,18 @@ class LimitEstimate:
     ratio: float
     last: float
     beats: int
+
+
+@dataclass(frozen=True)
+class ResponseTarget:
+    """What a run's response is judged against: the ``reference`` (X⁺, Z⁺,
+    M⁺) it is measured from, the relative tolerance ``rtol`` and the
+    absolute floor ``atol`` (:func:`settled`).  Plain data, so that it
+    travels to other processes."""
+
+    reference: tuple[float, float, float]
+    rtol: float
+    atol: float
 
 
 def _tail(d: float, q0: float, rise: float, cap: float) -> float:

@@ -45,7 +45,7 @@ from flapcfd.config import ConfigError
 from flapcfd.io.fields import FieldWriter
 from flapcfd.io.runfile import HISTORY_KEYS, RunRecord, read_record, record_result, write_run
 from flapcfd.results import RunResult, cycle_means, periodic_change
-from flapcfd.settling import LimitEstimate, estimate_limit, settled, tolerance
+from flapcfd.settling import LimitEstimate, ResponseTarget, estimate_limit, settled, tolerance
 
 __all__ = [
     "Setup",
@@ -472,6 +472,11 @@ class SettledResponse(StopCriterion):
             raise ValueError(f"rtol = {rtol}, atol = {atol}: both >= 0, not both 0")
         self.reference = tuple(float(v) for v in reference)
         self.rtol, self.atol = float(rtol), float(atol)
+
+    @classmethod
+    def from_target(cls, target: ResponseTarget) -> SettledResponse:
+        """The criterion of a :class:`flapcfd.settling.ResponseTarget`."""
+        return cls(target.reference, target.rtol, target.atol)
 
     def estimates(self, run: CfdRun) -> tuple[LimitEstimate, ...]:
         """Limit estimates of X⁺, Z⁺, M⁺ from the run's cycle means."""
