@@ -33,7 +33,8 @@ def test_report_has_every_section_and_figure(results, repo_root, capsys):
     # every figure the report links exists
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
     assert {"equilibrium.png", "series_stability.png", "series_control.png",
-            "eigenvalues.png"} <= set(links)
+            "beats_stability.png", "beats_control.png", "eigenvalues.png"} <= set(links)
+    assert "Modes with error bars" in text and "| time to double |" in text
     for name in links:
         assert (folder / name).stat().st_size > 1000, name
     # the equilibrium found, in degrees, and the model's own description
@@ -49,9 +50,12 @@ def test_derivatives_beside_the_published_ones(results, repo_root, tmp_path):
     assert "![" not in text and not list(tmp_path.glob("*.png"))
     published = load_derivative_set(repo_root / "cases" / "hoverfly-published-derivatives.toml")
     mu = results.derivatives.stability["Mu"]
+    err = results.uncertainty.total["Mu"]
     ratio = mu / published.stability["Mu"]
-    assert re.search(re.escape(f"| Mu⁺ | {mu:+.4f} |") + r" [^|]+ \| [^|]+ "
-                     + re.escape(f"| +2.32 | {ratio:.3f} |"), text)
+    # value ± error bar, beat convergence, fit std. error, residual, published, ratio
+    assert re.search(re.escape(f"| Mu⁺ | {mu:+.4f} ± {err:.4f} |") + r" [^|]+ \| [^|]+ \| "
+                     + r"[^|]+ " + re.escape(f"| +2.32 | {ratio:.3f} |"), text)
+    assert "| derivative | this run ± error | beat convergence | fit std. error |" in text
     assert "| Zq⁺ |" in text and "| +0.00 | — |" in text  # no ratio to a published 0
     assert "from the published derivatives" in text  # eigenvalues beside the published ones
 

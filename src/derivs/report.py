@@ -3,9 +3,11 @@
 Everything is read back from the HDF5 file (``docs/hdf5-schema.md``): the
 equilibrium and its C_V, C_H, C_M time courses over the last cycle (like
 Fig. 3 of the study), each series with its fits (like Figs 4–5), the
-derivative tables beside a published set with the ratio, and the linear
-analysis (tables of :mod:`derivs.linear_report`, its figures, and the
-eigenvalues beside those of the published set).
+derivative tables (value ± error bar, with its parts) beside a published
+set with the ratio, each derivative against the wing beats its runs took,
+and the linear analysis (tables of :mod:`derivs.linear_report`, its
+figures, the eigenvalues beside those of the published set and their error
+bars).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from derivs.linear import LinearAnalysis, analyze
 from derivs.resultsfile import (
     StoredEquilibrium,
     StoredFit,
+    StoredUncertainty,
     finished,
     is_hdf5,
     load_derivative_set,
@@ -38,6 +41,7 @@ from derivs.resultsfile import (
     read_run,
     read_runs_header,
     read_series,
+    read_uncertainty,
 )
 
 __all__ = ["write_report", "default_report_dir", "published_set_for", "md_table",
@@ -132,6 +136,37 @@ def plot_series(variables: list[str], series: dict[str, dict[str, np.ndarray]],
     return fig
 
 
+def plot_beats(names: tuple[str, ...], u: StoredUncertainty, values: dict[str, float],
+               published: dict[str, float] | None, title: str,
+               label: str = "published") -> Figure:
+    """Each derivative recomputed from each beat's means against the beat
+    (one panel per derivative, rows X⁺, Z⁺, M⁺): the final value with its
+    error bar as a band, and the published value where known."""
+    wrt = list(dict.fromkeys(n[1:] for n in names))
+    cols = len(wrt)
+    fig = linear_report.figure(figsize=(2.5 * cols + 0.6, 7.2), layout="constrained")
+    axes = fig.subplots(3, cols, squeeze=False, sharex=True)
+    for name in names:
+        row = "XZM".index(name[0])
+        ax = axes[row, wrt.index(name[1:])]
+        hist = u.by_beat[name]
+        beats = np.arange(1, hist.size + 1)
+        ax.plot(beats, hist, "o-", color="C0", ms=3, lw=1, label="from each beat's means")
+        v, e = values[name], u.total[name]
+        ax.axhline(v, color="k", lw=0.8, label="derivative")
+        if math.isfinite(e):
+            ax.axhspan(v - e, v + e, color="0.85", zorder=0, label="± error bar")
+        p = None if published is None else published.get(name)
+        if p is not None:
+            ax.axhline(p, color="C3", ls="--", lw=1, label=label)
+        ax.set_title(f"${name[0]}_{{{name[1:]}}}^+$", fontsize="medium")
+        if row == 2:
+            ax.set_xlabel("wing beat")
+    axes[0, 0].legend(fontsize="xx-small")
+    fig.suptitle(title)
+    return fig
+
+
 # ---------------------------------------------------------------------------
 # sections
 
@@ -140,16 +175,31 @@ def _ratio(value: float, published: float) -> str:
     return "—" if published == 0.0 else f"{value / published:.3f}"
 
 
+def _err(v: float) -> str:
+    return "—" if math.isnan(v) else ("∞" if math.isinf(v) else f"{v:.2e}")
+
+
 def derivative_rows(names: tuple[str, ...], values: dict[str, float],
                      fits: dict[str, StoredFit],
-                     published: dict[str, float] | None) -> list[list[str]]:
+                     published: dict[str, float] | None,
+                     uncertainty: StoredUncertainty | None = None) -> list[list[str]]:
     """Table rows (name, value, fit RMS, standard error, published, ratio) of
-    the derivatives ``names``."""
+    the derivatives ``names``; with ``uncertainty``: name, value ± error
+    bar, its parts (beat convergence, fit, and the level change when one was
+    compared), fit RMS, published, ratio."""
     rows = []
     for n in names:
         se = fits[n].stderr
-        row = [f"{n}⁺", f"{values[n]:+.4f}", f"{fits[n].residual_rms:.2e}",
-               "—" if math.isnan(se) else f"{se:.2e}"]
+        if uncertainty is None:
+            row = [f"{n}⁺", f"{values[n]:+.4f}", f"{fits[n].residual_rms:.2e}", _err(se)]
+        else:
+            tot = uncertainty.total[n]
+            value = f"{values[n]:+.4f}" + ("" if math.isnan(tot) else
+                                           " ± ∞" if math.isinf(tot) else f" ± {tot:.4f}")
+            parts = [_err(uncertainty.parts["beats"][n]), _err(uncertainty.parts["fit"][n])]
+            if uncertainty.compare:
+                parts.append(_err(uncertainty.parts["level"][n]))
+            row = [f"{n}⁺", value, *parts, f"{fits[n].residual_rms:.2e}"]
         if published is not None:
             p = published.get(n)
             row += ["—", "—"] if p is None else [f"{p:+.2f}", _ratio(values[n], p)]
@@ -198,6 +248,27 @@ def reference_label(published: str | Path | None) -> str:
         header = read_runs_header(f)
     settings = header.settings if header is not None else {}
     return f"{model} (level {settings['level']})" if settings.get("level") else model
+
+
+def _mode_errors_section(analysis: LinearAnalysis, u: StoredUncertainty) -> str:
+    """The modes with their error bars (from the derivatives' error bars)."""
+    rows = []
+    for mode, m in zip(analysis.modes, u.modes):
+        z = mode.eigenvalue
+
+        def pm(v: float | None, e: float) -> str:
+            return "—" if v is None else f"{v:.2f} ± {_err(e)}"
+
+        rows.append([str(mode.index), mode.kind,
+                     f"{z.real:+.4f} ± {_err(m['error_real'])}",
+                     f"{z.imag:+.4f} ± {_err(m['error_imag'])}",
+                     pm(mode.period, m["period_error"]),
+                     pm(mode.time_to_double, m["time_to_double_error"]),
+                     pm(mode.time_to_half, m["time_to_half_error"]),
+                     "**yes**" if m["stability_uncertain"] else "no"])
+    return md_table(["mode", "kind", "Re λ (1/wing beat)", "Im λ (1/wing beat)",
+                     "period (wing beats)", "time to double", "time to half",
+                     "stability uncertain"], rows)
 
 
 def _eigen_section(analysis: LinearAnalysis, published: LinearAnalysis | None,
@@ -263,6 +334,7 @@ def write_report(results: str | Path, out: str | Path | None = None,
         eq = read_equilibrium(f)
         series = read_series(f)
         fits = read_fits(f)
+        unc = read_uncertainty(f)
         run = read_run(f, eq.key) if figures else None
 
     if run is not None:
@@ -313,21 +385,42 @@ def write_report(results: str | Path, out: str | Path | None = None,
         parts.append("## Derivatives\n\nNo published set to compare with (give one with "
                      "`derivs report RESULTS --published FILE`, a derivative set such as "
                      "cases/hoverfly-published-derivatives.toml).")
-    head = ["derivative", "this run", "fit residual (RMS)", "std. error"]
+    if unc is None:
+        head = ["derivative", "this run", "fit residual (RMS)", "std. error"]
+    else:
+        head = ["derivative", "this run ± error", "beat convergence", "fit std. error",
+                *(["level change"] if unc.compare else []), "fit residual (RMS)"]
+        cmp_text = (f" and the change from `{unc.compare}` ({unc.compare_name})"
+                    if unc.compare else "")
+        parts.append("Each error bar combines (" + unc.combination + ") the beat "
+                     "convergence (how well the runs' periodic limits are known), the fit's "
+                     "standard error of the slope (— for a 3-point central difference)"
+                     + cmp_text + "; docs/pipeline.md, 'Error bars'.")
     if pvals is not None:
         head += [ref_label, "ratio"]
     parts.append("Stability derivatives (non-dimensional):\n\n"
                  + md_table(head, derivative_rows(STABILITY_NAMES, dset.stability, fits,
-                                                    pvals)))
+                                                    pvals, unc)))
     parts.append("Control derivatives (per rad):\n\n"
                  + md_table(head, derivative_rows(CONTROL_NAMES, dset.control or {}, fits,
-                                                    pvals)))
+                                                    pvals, unc)))
+    if unc is not None and figures:
+        values = {**dset.stability, **(dset.control or {})}
+        for kind, names in (("stability", STABILITY_NAMES), ("control", CONTROL_NAMES)):
+            png = f"beats_{kind}.png"
+            plot_beats(names, unc, values, pvals,
+                       f"{case.name}: {kind} derivatives by wing beat ({model})",
+                       ref_label).savefig(folder / png, dpi=110)
+            parts.append(f"![{kind} derivatives against the wing beats of their runs]({png})")
 
     pub_analysis = analyze(pub, analysis.settings) if pub is not None else None
     figs = linear_report.write_figures(analysis, folder) if figures else []
     parts += [
         "## Linear analysis",
         "Eigenvalues:\n\n" + _eigen_section(analysis, pub_analysis, ref_label),
+        *([] if unc is None or not unc.modes else [
+            "Modes with error bars (each stability derivative moved by ± its error bar, the "
+            "changes summed in squares):\n\n" + _mode_errors_section(analysis, unc)]),
         *(f"```\n{s}\n```" for s in (
             linear_report.matrices_section(analysis),
             linear_report.modes_section(analysis),
