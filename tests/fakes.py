@@ -153,3 +153,83 @@ def fake_factory(r: float = 0.5 ** (1 / 8), default_steps: int = 8, rate: float 
                      divergence_error=FakeDivergence)
 
     return factory
+
+
+class ApproachSolver:
+    """A stand-in flow solver for the pipeline's CFD path (``derivs.aero.CFDAero``
+    with a ``setup_factory``): its loads approach the cycle means ``target``
+    (X+, Z+, M+) of an analytic model beat by beat, as two transients that
+    shrink by ``ratios`` per cycle (weights ``weights``), so the per-beat
+    means converge almost but not exactly geometrically.  The transients
+    live in the state, so a run started from another run's flow starts
+    from that run's loads."""
+
+    def __init__(self, dt: float, steps_per_cycle: int, target: np.ndarray,
+                 ratios: tuple[float, float], weights: tuple[float, float],
+                 nodes: np.ndarray) -> None:
+        self.dt, self.N = dt, steps_per_cycle
+        self.target = np.asarray(target, dtype=float)
+        self.r = np.array(ratios, dtype=float) ** (1.0 / steps_per_cycle)  # per step
+        self.w = np.array(weights, dtype=float)
+        self.nodes = nodes
+        self.step_count, self.t = 0, 0.0
+        self.means = np.zeros(3)  # from rest: no force
+        self.dev = np.outer(self.w, self.means - self.target)  # (2 modes, 3 forces)
+
+    def step(self) -> StepInfo:
+        self.step_count += 1
+        self.t = self.step_count * self.dt
+        self.dev = self.dev * self.r[:, None]
+        self.means = self.target + self.dev.sum(axis=0)
+        return StepInfo(self.t, self.step_count, 3, 1.0, 1e-3, 1e-6, True)
+
+    def loads(self) -> tuple[np.ndarray, np.ndarray]:
+        s = self.step_count / self.N
+        X, Z, M = self.means
+        CV = -Z + 0.8 * np.sin(2 * np.pi * s)
+        CH = X + 0.3 * np.cos(2 * np.pi * s)
+        CM = M + 0.2 * np.sin(4 * np.pi * s)
+        return np.array([CV, CH, 0.0]), np.array([0.0, CM, 0.0])
+
+    def state(self) -> dict:
+        return {"step": self.step_count, "t": self.t, "dev": self.dev.copy(),
+                "means": self.means.copy()}
+
+    def load_state(self, state: dict) -> None:
+        self.step_count, self.t = int(state["step"]), float(state["t"])
+        self.means = np.array(state["means"], dtype=float)
+        if np.allclose(np.asarray(state["dev"]).sum(axis=0) + self.target, self.means):
+            self.dev = np.array(state["dev"], dtype=float)  # our own checkpoint
+        else:  # another point's flow: its loads now, this point's target
+            self.dev = np.outer(self.w, self.means - self.target)
+
+    def fields(self) -> dict:
+        cells = tuple(n - 1 for n in self.nodes.shape[:3])
+        return {"p": np.zeros(cells), "u": np.zeros(cells + (3,)),
+                "xc": np.zeros(cells + (3,))}
+
+    def check_finite(self) -> None:
+        pass
+
+
+def approach_factory(model, ratios=(0.6, 0.3), weights=(0.8, 0.2)):
+    """A ``setup_factory`` whose runs approach ``model.forces(point)`` (an
+    :class:`derivs.aero.AnalyticAero`) with :class:`ApproachSolver`; the
+    point is read back from the run's case (``CFDAero.case_for``)."""
+    from derivs.problem import EvalPoint
+
+    def factory(case, level: str, motion=None, threads: int = 0) -> Setup:
+        spc = case["cfd"]["steps_per_cycle"] or 8
+        dt = case.ref.tau_c / spc
+        nodes = fake_nodes()
+        target = model.forces(EvalPoint.from_case(case))
+        solver = ApproachSolver(dt, spc, target, ratios, weights, nodes)
+
+        def coefficients(t, F_w, M_w):
+            return float(F_w[0]), float(F_w[1]), float(M_w[1])
+
+        return Setup(solver=solver, motion=motion if motion is not None else FakeMotion(),
+                     steps_per_cycle=spc, dt=dt, Re=case.ref.Re, nodes=nodes,
+                     coefficients=coefficients, divergence_error=FakeDivergence)
+
+    return factory
