@@ -139,7 +139,7 @@ DERIVS_SCHEMA: dict[str, Table] = {
             ),
             "response_atol": F(
                 "float", "absolute floor of that tolerance, for responses near zero: at the "
-                "smallest default offsets it is 0.02-0.03 on a derivative", default=0.001,
+                "smallest default offsets it is 0.005-0.03 on a derivative", default=0.001,
                 lo=0, hi=1,
             ),
         },
