@@ -391,6 +391,24 @@ def test_real_solver_smoke_cycle_and_exact_restart(hoverfly_case, tmp_path):
     same_histories(full, run_case(case, cycles=1, restart=tmp_path / "b.h5", progress=None))
 
 
+@pytest.mark.slow
+def test_real_solver_smoke_settled_response(hoverfly_case, tmp_path):
+    """The real solver under the response criterion: it ends when the
+    stated errors of the responses are within tolerance (or at max_cycles),
+    and its run file's periodic flag says which."""
+    case = hoverfly_case.with_values(cfd={"level": "smoke", "max_cycles": 4})
+    lines = []
+    stop = SettledResponse((0.0, 0.0, 0.0), rtol=0.05, atol=0.01)
+    res = run_case(case, out=tmp_path / "a.h5", progress=lines.append, stop=stop)
+    n = len(res.cycle_CV)
+    meta = res.meta["stop"]
+    assert 2 <= n <= 4 and meta["rule"] == "response"
+    ok = all(e <= max(0.05 * abs(v), 0.01) for v, e in zip(meta["limit"], meta["error"]))
+    assert meta["settled"] is ok is res.periodic is read_record(tmp_path / "a.h5").periodic
+    assert ok or n == 4
+    assert any("response X+" in line for line in lines)
+
+
 def test_observers_and_stop_criteria_extend_the_run(case):
     """An observer of one's own sees every step and cycle and the finish; a
     stop criterion of one's own ends the run; the history has named columns."""
