@@ -315,8 +315,9 @@ class CFDAero:
         out = self.run_file(point)
         case = self.case_for(point)
         common = dict(level=self.level, out=out, progress=progress,
-                      motion=kinematics_for(self.case, point), threads=threads,
-                      stop=None if target is None else run.SettledResponse.from_target(target))
+                      motion=kinematics_for(self.case, point), threads=threads)
+        if target is not None:
+            common["stop"] = run.SettledResponse.from_target(target)
         if self.setup_factory is not None:
             common["setup_factory"] = self.setup_factory
         if out.exists():
