@@ -5,6 +5,7 @@ comparison and fit, the quasi-steady flight against the quasi-steady
 pipeline, and the command with its file, checkpoints and resume."""
 
 import json
+import re
 import math
 from dataclasses import replace
 
@@ -362,3 +363,75 @@ def test_simulate_bad_options_name_what_is_wrong(repo_root, capsys):
     assert "nonsense" in err and "Phi+phi_bar" in err
     assert _cli("simulate", case, "--aero", "cfd", "--beats", 2) == 2
     assert "--from" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- the CFD
+
+
+@pytest.fixture(scope="module")
+def cfd_source(tmp_path_factory, dcase, published):
+    """A CFD 'results' source on smoke: one periodic-enough cycle of the
+    hover at the case's kinematics in a run store, the published analysis."""
+    from derivs.aero import CFDAero
+    from derivs.problem import EvalPoint, kinematics_for
+    from flapcfd.solver.run import run_case
+
+    runs = tmp_path_factory.mktemp("runs")
+    point = EvalPoint.from_case(dcase.case)
+    cfd = CFDAero(dcase.case, "smoke", runs)
+    run_case(cfd.case_for(point), level="smoke", cycles=1, out=cfd.run_file(point),
+             progress=None, motion=kinematics_for(dcase.case, point))
+    return Source("", "cfd", point, published, runs=runs, level="smoke")
+
+
+def test_cfd_flight_moves_the_body_and_resumes_exactly(tmp_path, dcase, cfd_source):
+    """Two beats of CFD free flight on smoke; the same flight interrupted
+    after its first beat and run again continues from the checkpoint to the
+    same numbers, bit for bit."""
+    settings = FlightSettings(beats=2, initial={"u": 0.005})
+    straight = run_simulation(dcase, "cfd", settings, source=cfd_source,
+                              out=tmp_path / "a.h5")
+    assert straight.settings.steps_per_beat == 48
+    assert np.all(np.isfinite(straight.y))
+    assert np.ptp(straight.y[:, 2]) > 1e-3  # the body pitches within the beat
+    assert np.isfinite(straight.solver["n_sub"]).all()
+
+    def stop_after_first_beat(line):
+        if line.startswith("beat 1/"):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt, match="the same command continues it"):
+        run_simulation(dcase, "cfd", settings, source=cfd_source, out=tmp_path / "b.h5",
+                       progress=stop_after_first_beat)
+    assert read_simulation(tmp_path / "b.h5")["attrs"]["status"] == "running"
+    resumed = run_simulation(dcase, "cfd", settings, source=cfd_source, out=tmp_path / "b.h5")
+    np.testing.assert_array_equal(resumed.y, straight.y)
+    np.testing.assert_array_equal(resumed.loads, straight.loads)
+
+
+def test_the_schema_documents_the_simulation_file(tmp_path, repo_root, dcase, qs_source):
+    """Every dataset and root attribute of a simulation file is named in
+    docs/hdf5-schema.md's section, and every dataset has its units."""
+    import h5py
+
+    out = tmp_path / "sim.h5"
+    run_simulation(dcase, "quasi-steady", FlightSettings(beats=8, initial={"u": 0.005},
+                                                         steps_per_beat=24),
+                   source=qs_source, control="Phi+phi_bar", out=out)
+    text = (repo_root / "docs" / "hdf5-schema.md").read_text()
+    section = text[text.index("## Simulation files"):]
+    names = {t.strip("/") for t in re.findall(r"`([^`\n]+)`", section)}
+    missing = []
+    with h5py.File(out, "r") as f:
+        missing += [a for a in f.attrs if a not in names and a not in text[:3000]]
+
+        def visit(name, obj):
+            if name.startswith(("checkpoint", "input")):
+                return
+            leaf = name.split("/")[-1]
+            if isinstance(obj, h5py.Dataset):
+                assert "units" in obj.attrs, name
+                if name not in names and leaf not in names:
+                    missing.append(name)
+        f.visititems(visit)
+    assert not missing, missing

@@ -299,7 +299,9 @@ def _flight_text(r) -> str:
         f"{k} {v:+.5f}" for k, v in zip(("u+", "w+", "q+", "theta"), y)))
     if r.fit is not None:
         per = f", period {r.fit.period:.2f} wing beats" if r.fit.period else ""
-        lines.append(f"fitted: growth rate {r.fit.growth_rate:+.4f} per wing beat{per}")
+        lines.append(f"fitted to the beat means (beats {r.fit.beats[0] + 1}-{r.fit.beats[1] + 1}): "
+                     f"oscillation growth rate {r.fit.growth_rate:+.4f} per wing beat{per}; "
+                     f"slowest rate {r.fit.dominant:+.4f}")
     for key, label in (("open_loop", "linear model, open loop"),
                        ("design", "design, continuous feedback"),
                        ("sampled", "design, updated once per beat")):

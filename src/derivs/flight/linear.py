@@ -24,7 +24,10 @@ and the fit of growth rate and period to a simulated flight.
   that differs from the held-body trim); λ = ln μ of its companion matrix.
   The growth rate and period of the oscillation are those of the complex
   pair with the largest real part; a closed loop is fitted over two beats
-  (its law remembers the last update).
+  (its law remembers the last update).  Modes the response hardly contains
+  (below 1 % of it) are dropped: a least-squares fit returns some
+  eigenvalue for them whatever the data, e.g. a spurious growing one in a
+  direction that only holds a steady offset.
 """
 
 from __future__ import annotations
@@ -158,10 +161,14 @@ class FlightFit:
                 "units": "per wing beat (growth_rate, dominant, eigenvalues), wing beats (period)"}
 
 
-def fit_flight(x: np.ndarray, skip: int = 2, lags: int = 1) -> FlightFit:
+def fit_flight(x: np.ndarray, skip: int = 2, lags: int = 1,
+               min_share: float = 0.01) -> FlightFit:
     """Fit the per-beat states ``x`` (shape (n, 4), one row per wing beat
     after the release: beat means or beat starts) from row ``skip`` on
-    (module docstring)."""
+    (module docstring).  Modes whose share of the fitted response (their
+    amplitude in the first state, times their norm, summed over the fitted
+    beats, over the largest mode's) is below ``min_share`` are left out:
+    the data do not determine them."""
     x = np.asarray(x, dtype=float)
     X = x[skip:]
     n, d = X.shape
@@ -187,9 +194,20 @@ def fit_flight(x: np.ndarray, skip: int = 2, lags: int = 1) -> FlightFit:
     C[:d, :] = np.hstack(blocks)
     if lags > 1:
         C[d:, :-d] = np.eye(d * (lags - 1))
-    mu = np.linalg.eigvals(C)
-    mu = mu[np.abs(mu) > 1e-8]
-    lam = np.log(mu.astype(complex))
+    mu, vec = np.linalg.eig(C)
+    # the recursion's fixed point and each mode's share of the fitted
+    # response: a mode the data hardly excite is not determined by them
+    b = np.diag(scale) @ coef[-1]
+    fixed = np.linalg.lstsq(np.eye(d) - sum(blocks), b, rcond=None)[0]
+    z0 = np.concatenate([X[lags - 1 - l] - fixed for l in range(lags)])
+    amp = np.abs(np.linalg.lstsq(vec, z0, rcond=None)[0])
+    k = np.arange(rows + 1)[:, None]
+    with np.errstate(over="ignore", under="ignore"):
+        energy = amp * np.linalg.norm(vec[:d] / scale[:, None], axis=0) * np.sqrt(
+            (np.abs(mu)[None, :] ** (2 * k)).sum(axis=0))
+    share = energy / max(float(energy.max()), 1e-300)
+    keep = (np.abs(mu) > 1e-8) & (share >= min_share)
+    lam = np.log(mu[keep].astype(complex))
     lam = lam[np.argsort(-lam.real, kind="stable")]
     osc = lam[np.abs(lam.imag) > 1e-9]
     if osc.size:

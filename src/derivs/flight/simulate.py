@@ -34,6 +34,7 @@ from derivs.flight.linear import (
 )
 from derivs.flight.models import BodyTrack, FlightAero
 from derivs.linear.model import LinearModel
+from derivs.linear_report import LINEAR_RANGE
 from derivs.problem import CONTROLS, STATES
 
 __all__ = ["FlightSettings", "FlightHistory", "FlightResult", "Flight", "fly"]
@@ -441,8 +442,16 @@ class Flight:
         fit = lin_fit = None
         lin_x = lin_c = None
         lags = 1 if s.controller is None else 2
+        # the fit stops where a beat mean leaves the range of a linear model
+        limits = np.array([LINEAR_RANGE[k] for k in STATES])
+        out = np.flatnonzero((np.abs(beat_mean) > limits).any(axis=1))
+        n_fit = int(out[0]) if out.size else n_beats
+        if n_fit < n_beats:
+            notes.append(f"the fit uses beats 1-{n_fit}: after them the state leaves the range "
+                         f"of a linear model (|δθ| > {LINEAR_RANGE['theta']} rad, |δu⁺|, |δw⁺| "
+                         f"> {LINEAR_RANGE['u']} or |δq⁺| > {LINEAR_RANGE['q']})")
         try:
-            fit = fit_flight(beat_mean, skip=s.fit_skip, lags=lags)
+            fit = fit_flight(beat_mean[:n_fit], skip=s.fit_skip, lags=lags)
         except ValueError as exc:
             notes.append(f"no fit: {exc}")
         eig: dict[str, np.ndarray] = {}
@@ -458,7 +467,7 @@ class Flight:
             if fit is not None:
                 lin_mean = np.array([lin_x[k * spb + 1:(k + 1) * spb + 1].mean(axis=0)
                                      for k in range(n_beats)])
-                lin_fit = fit_flight(lin_mean, skip=s.fit_skip, lags=lags)
+                lin_fit = fit_flight(lin_mean[:n_fit], skip=s.fit_skip, lags=lags)
         wb = within_beat_amplitude(y[rel, :4], spb)
         solver = {}
         if np.isfinite(a[:, col("n_sub")]).any():
