@@ -165,10 +165,10 @@ def fit_flight(x: np.ndarray, skip: int = 2, lags: int = 1,
                min_share: float = 0.01) -> FlightFit:
     """Fit the per-beat states ``x`` (shape (n, 4), one row per wing beat
     after the release: beat means or beat starts) from row ``skip`` on
-    (module docstring).  Modes whose share of the fitted response (their
-    amplitude in the first state, times their norm, summed over the fitted
-    beats, over the largest mode's) is below ``min_share`` are left out:
-    the data do not determine them."""
+    (module docstring).  Modes whose share of the response (the norm of
+    their part of it, the data fitted by the modes' time series, over the
+    norm of the data less the fixed point) is below ``min_share`` are left
+    out: the data do not determine them."""
     x = np.asarray(x, dtype=float)
     X = x[skip:]
     n, d = X.shape
@@ -195,17 +195,21 @@ def fit_flight(x: np.ndarray, skip: int = 2, lags: int = 1,
     if lags > 1:
         C[d:, :-d] = np.eye(d * (lags - 1))
     mu, vec = np.linalg.eig(C)
-    # the recursion's fixed point and each mode's share of the fitted
-    # response: a mode the data hardly excite is not determined by them
+    # each mode's share of the response: the data less the recursion's fixed
+    # point fitted (least squares) by the modes' own time series
+    # a_i v_i mu_i^k; a mode the data hardly hold is not determined by them
     b = np.diag(scale) @ coef[-1]
     fixed = np.linalg.lstsq(np.eye(d) - sum(blocks), b, rcond=None)[0]
-    z0 = np.concatenate([X[lags - 1 - l] - fixed for l in range(lags)])
-    amp = np.abs(np.linalg.lstsq(vec, z0, rcond=None)[0])
-    k = np.arange(rows + 1)[:, None]
-    with np.errstate(over="ignore", under="ignore"):
-        energy = amp * np.linalg.norm(vec[:d] / scale[:, None], axis=0) * np.sqrt(
-            (np.abs(mu)[None, :] ** (2 * k)).sum(axis=0))
-    share = energy / max(float(energy.max()), 1e-300)
+    Z = (X[lags - 1:] - fixed) / scale  # the first block of z_k, k = 0 .. rows
+    k = np.arange(Z.shape[0])[:, None]
+    with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+        powers = mu[None, :] ** k
+        G = (powers[:, None, :] * (vec[:d] / scale[:, None])[None, :, :]).reshape(-1, mu.size)
+        ok = np.all(np.isfinite(G), axis=0)
+        amp = np.zeros(mu.size, dtype=complex)
+        amp[ok] = np.linalg.lstsq(G[:, ok], Z.reshape(-1).astype(complex), rcond=None)[0]
+        part = np.where(ok, np.linalg.norm(G * amp[None, :], axis=0), 0.0)
+    share = part / max(float(np.linalg.norm(Z)), 1e-300)
     keep = (np.abs(mu) > 1e-8) & (share >= min_share)
     lam = np.log(mu[keep].astype(complex))
     lam = lam[np.argsort(-lam.real, kind="stable")]
