@@ -332,7 +332,11 @@ def test_simulate_json_file_and_resume(tmp_path, repo_root, capsys):
     out = tmp_path / "flight.h5"
     common = ["simulate", case, "--aero", "quasi-steady", "--initial", "u=0.005",
               "--control", "Phi+phi_bar", "--steps-per-beat", 24, "--out", out, "--json"]
-    assert _cli(*common, "--beats", 3) == 0
+    assert _cli(*common, "--beats", 3, "--figures") == 0
+    figures = tmp_path / "flight_figures"
+    assert {p.name for p in figures.iterdir()} == {"states.png", "controls.png", "path.png",
+                                                    "report.md"}
+    assert "states.png" in (figures / "report.md").read_text()
     first = json.loads(capsys.readouterr().out)
     for key in ("t", "u", "w", "q", "theta", "controls", "linear", "fit"):
         assert key in first

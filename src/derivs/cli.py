@@ -274,7 +274,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         if not args.figures:
             folder = folder.with_name(folder.name + "_figures")
         ref = dcase.case.ref
-        for path in write_flight_figures(result, folder, ref.n, 1e3 * ref.U * ref.t_w):
+        for path in write_flight_figures(result, folder, ref.n, 1e3 * ref.U * ref.t_w,
+                                         _flight_text(result)):
             log(f"wrote {path}")
     if args.json:
         print(json.dumps(result.summary(), allow_nan=False, default=_json_number))
@@ -464,8 +465,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", help="simulation HDF5 file (checkpoint per beat; resumed by the "
                      "same command)")
     sim.add_argument("--figures", nargs="?", const="", metavar="DIR",
-                     help="write states.png, controls.png, path.png into DIR (without DIR: "
-                     "OUT without .h5 + '_figures')")
+                     help="write states.png, controls.png, path.png and report.md into DIR "
+                     "(without DIR: OUT without .h5 + '_figures')")
     sim.add_argument("--quiet", action="store_true", help="no progress lines")
     sim.add_argument("--json", action="store_true", help="print a JSON summary to stdout")
     sim.add_argument("--force", action="store_true",

@@ -94,10 +94,11 @@ def plot_path(r: FlightResult, length_mm: float) -> Figure:
 
 
 def write_flight_figures(r: FlightResult, folder: str | Path, n_hz: float,
-                         length_mm: float) -> list[Path]:
-    """``states.png``, ``controls.png`` (closed loop only) and ``path.png``
-    in ``folder``; ``n_hz`` the wing-beat frequency, ``length_mm`` the
-    length unit U t_w in mm."""
+                         length_mm: float, summary: str = "") -> list[Path]:
+    """``states.png``, ``controls.png`` (closed loop only), ``path.png`` and
+    ``report.md`` (``summary``, the text of ``derivs simulate``, with the
+    figures) in ``folder``; ``n_hz`` the wing-beat frequency, ``length_mm``
+    the length unit U t_w in mm."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     figs = {"states": plot_states(r, n_hz), "path": plot_path(r, length_mm)}
@@ -108,4 +109,8 @@ def write_flight_figures(r: FlightResult, folder: str | Path, n_hz: float,
         path = folder / f"{name}.png"
         fig.savefig(path, dpi=110)
         paths.append(path)
-    return paths
+    report = folder / "report.md"
+    text = [f"# {_title(r)}", "", "```", summary.rstrip(), "```", ""]
+    text += [f"![{p.stem}]({p.name})" for p in paths]
+    report.write_text("\n".join(text) + "\n")
+    return paths + [report]
