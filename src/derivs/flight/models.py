@@ -142,13 +142,16 @@ class _Memoryless(abc.ABC):
         """(X⁺, Z⁺, M⁺) at CFD time t."""
 
     def loads(self) -> np.ndarray:
+        """(X⁺, Z⁺, M⁺) at the current time level."""
         return self._at(self.step * self.dt)
 
     def advance(self) -> np.ndarray:
+        """One time step; the loads at the new level."""
         self.step += 1
         return self.loads()
 
     def held_beat_loads(self) -> np.ndarray:
+        """One hover beat of loads with the body at rest (t_n = n/N beats)."""
         n = int(round(self.motion.period / self.dt))
         t = self.dt * np.arange(1, n + 1)
         return np.array([self._at_rest(tk) for tk in t])
@@ -158,9 +161,11 @@ class _Memoryless(abc.ABC):
         """(X⁺, Z⁺, M⁺) at CFD time t with the body at rest, no controls."""
 
     def state(self) -> dict[str, Any]:
+        """The step count (the model has no other memory)."""
         return {"step": self.step}
 
     def load_state(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state`."""
         self.step = int(state["step"])
 
 
@@ -279,11 +284,15 @@ class CFDFlight:
         return None if self._held_loads is None else self._held_loads.copy()
 
     def loads(self) -> np.ndarray:
+        """(X⁺, Z⁺, M⁺) of both wings about the CM at the solver's time."""
         F_w, M_w = (np.asarray(v, dtype=np.float64) for v in self.solver.loads())
         CV, CH, CM = self.setup.coefficients(self.solver.t, F_w, M_w)
         return np.array([CH, -CV, CM])
 
     def advance(self) -> np.ndarray:
+        """One flow-solver time step with the motion's current signals; the
+        loads at the new level (:class:`~derivs.aero.EvaluationFailed` when
+        the flow diverges or the loads are not finite)."""
         from derivs.aero import EvaluationFailed
 
         try:
@@ -299,9 +308,11 @@ class CFDFlight:
         return out
 
     def state(self) -> dict[str, Any]:
+        """The flow solver's exact restart state."""
         return self.solver.state()
 
     def load_state(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state`."""
         self.solver.load_state(state)
 
 

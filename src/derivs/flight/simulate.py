@@ -118,6 +118,7 @@ class FlightHistory:
         self.rows: list[list[float]] = []
 
     def append(self, **row: float) -> None:
+        """One step's record by column name (missing ones NaN)."""
         self.rows.append([float(row.get(k, np.nan)) for k in self.COLUMNS])
 
     def __len__(self) -> int:
@@ -128,10 +129,12 @@ class FlightHistory:
         return np.array(self.rows, dtype=float).reshape(-1, len(self.COLUMNS))
 
     def column(self, name: str) -> np.ndarray:
+        """One column over the steps."""
         return self.as_array()[:, self.COLUMNS.index(name)]
 
     @classmethod
     def from_array(cls, a: np.ndarray) -> FlightHistory:
+        """The history of :meth:`as_array`'s array (a checkpoint's)."""
         h = cls()
         h.rows = [list(map(float, r)) for r in np.asarray(a, dtype=float)]
         return h
@@ -307,6 +310,7 @@ class Flight:
 
     @property
     def total_steps(self) -> int:
+        """Steps of the whole flight, held beats included."""
         s = self.settings
         return (s.hold_beats + s.beats) * s.steps_per_beat
 
