@@ -25,6 +25,7 @@ from derivs.problem import CONTROLS, STATES
 
 __all__ = [
     "design_label",
+    "time_panels",
     "LINEAR_RANGE",
     "STATE_LABELS",
     "CONTROL_LABELS",
@@ -336,12 +337,13 @@ def plot_eigenvalues(analysis: LinearAnalysis) -> Figure:
     return fig
 
 
-def _time_panels(analysis: LinearAnalysis, ylabels: list[str]) -> tuple[Figure, list]:
+def time_panels(n_hz: float, ylabels: list[str],
+                xlabel: str = "t (wing beats)") -> tuple[Figure, list]:
     """A 2 × 2 figure of time histories: one panel per label, a zero line,
-    time in wing beats below and in ms above."""
+    time in wing beats below (``xlabel``) and in ms above (``n_hz`` the
+    wing-beat frequency)."""
     fig = figure(figsize=(8.0, 6.0), layout="constrained")
     axes = list(fig.subplots(2, 2, sharex=True).ravel())
-    n_hz = analysis.model.wingbeat_frequency_hz
     for ax, label in zip(axes, ylabels):
         ax.set_ylabel(label)
         ax.axhline(0.0, color="0.6", lw=0.8)
@@ -350,7 +352,7 @@ def _time_panels(analysis: LinearAnalysis, ylabels: list[str]) -> tuple[Figure, 
                                                    lambda ms: ms * n_hz / 1e3))
         top.set_xlabel("t (ms)")
     for ax in axes[2:]:
-        ax.set_xlabel("t (wing beats)")
+        ax.set_xlabel(xlabel)
     return fig, axes
 
 
@@ -378,7 +380,8 @@ def plot_responses(analysis: LinearAnalysis, names: list[str], controls: bool = 
     the responses ``names`` (keys of ``analysis.responses``)."""
     keys = CONTROLS if controls else STATES
     labels = _MATH_CONTROLS if controls else _MATH_STATES
-    fig, axes = _time_panels(analysis, [labels[k] + (" (rad)" if controls else "")
+    fig, axes = time_panels(analysis.model.wingbeat_frequency_hz,
+                            [labels[k] + (" (rad)" if controls else "")
                                         for k in keys])
     styles = ("-", "--", "-.", ":")  # designs sharing a control overlap: tell them apart
     widths = (2.6, 1.8, 1.4, 1.0)
@@ -404,7 +407,8 @@ def plot_step_responses(analysis: LinearAnalysis, amplitude: float = 0.01,
     one curve per control (:func:`derivs.linear.response.step_response`)."""
     from derivs.linear.response import step_response
 
-    fig, axes = _time_panels(analysis, [_MATH_STATES[s] for s in STATES])
+    fig, axes = time_panels(analysis.model.wingbeat_frequency_hz,
+                            [_MATH_STATES[s] for s in STATES])
     leaves = []
     for c in CONTROLS:
         r = step_response(analysis.model, c, amplitude, duration)

@@ -12,12 +12,13 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from derivs.flight.simulate import FlightResult
-from derivs.linear_report import design_label, figure
+from derivs.linear_report import design_label, figure, time_panels
 from derivs.problem import CONTROL_LABELS, CONTROLS, STATE_LABELS, STATES
 
 __all__ = ["plot_states", "plot_controls", "plot_path", "write_flight_figures"]
 
 _UNITS = {"u": "(U)", "w": "(U)", "q": "(1/t_w)", "theta": "(rad)"}
+_AFTER = "t (wing beats after the release)"
 
 
 def _title(r: FlightResult) -> str:
@@ -27,26 +28,11 @@ def _title(r: FlightResult) -> str:
     return f"free flight ({r.aero}), {law}, released with {x0}"
 
 
-def _panels(n_hz: float, labels: list[str]) -> tuple[Figure, list]:
-    fig = figure(figsize=(8.4, 6.2), layout="constrained")
-    axes = list(fig.subplots(2, 2, sharex=True).ravel())
-    for ax, label in zip(axes, labels):
-        ax.set_ylabel(label)
-        ax.axhline(0.0, color="0.6", lw=0.8)
-    for ax in axes[:2]:
-        top = ax.secondary_xaxis("top", functions=(lambda b: 1e3 * b / n_hz,
-                                                   lambda ms: ms * n_hz / 1e3))
-        top.set_xlabel("t (ms)")
-    for ax in axes[2:]:
-        ax.set_xlabel("t (wing beats after the release)")
-    return fig, axes
-
-
 def plot_states(r: FlightResult, n_hz: float) -> Figure:
     """δu⁺, δw⁺, δq⁺, δθ: the simulation (thin, with its within-beat
     oscillation), its beat means (dots, at mid-beat) and the linear model
     (dashed)."""
-    fig, axes = _panels(n_hz, [f"{STATE_LABELS[s]} {_UNITS[s]}" for s in STATES])
+    fig, axes = time_panels(n_hz, [f"{STATE_LABELS[s]} {_UNITS[s]}" for s in STATES], _AFTER)
     rel = r.t >= -1e-12
     kb = np.arange(r.beat_mean.shape[0]) + 0.5
     for j, ax in enumerate(axes):
@@ -64,7 +50,7 @@ def plot_states(r: FlightResult, n_hz: float) -> Figure:
 
 def plot_controls(r: FlightResult, n_hz: float) -> Figure:
     """ΔΦ, Δα1, Δφ̄, Δα2 of the simulation and of the linear model."""
-    fig, axes = _panels(n_hz, [f"{CONTROL_LABELS[c]} (deg)" for c in CONTROLS])
+    fig, axes = time_panels(n_hz, [f"{CONTROL_LABELS[c]} (deg)" for c in CONTROLS], _AFTER)
     rel = r.t >= -1e-12
     for j, ax in enumerate(axes):
         ax.plot(r.t[rel], np.degrees(r.controls[rel, j]), color="C0", label="simulated")
