@@ -439,3 +439,21 @@ def test_the_schema_documents_the_simulation_file(tmp_path, repo_root, dcase, qs
                     missing.append(name)
         f.visititems(visit)
     assert not missing, missing
+
+
+def test_a_held_body_is_released_on_the_hover_oscillation(dcase, qs_source):
+    """--hold: the body stays at rest for the held beats and is released on
+    the oscillation of the last held beat plus the disturbance; the
+    released flight equals one released at once (the memoryless model has
+    nothing to remember of the hold)."""
+    held = run_simulation(dcase, "quasi-steady", FlightSettings(
+        beats=3, initial={"u": 0.005}, hold_beats=2, steps_per_beat=24), source=qs_source)
+    at_once = run_simulation(dcase, "quasi-steady", FlightSettings(
+        beats=3, initial={"u": 0.005}, steps_per_beat=24), source=qs_source)
+    during = held.t < -1e-12
+    assert during.sum() == 2 * 24
+    np.testing.assert_array_equal(held.y[during], 0.0)
+    np.testing.assert_allclose(held.reference, at_once.reference, rtol=1e-12)
+    rel = ~during
+    np.testing.assert_allclose(held.y[rel], at_once.y, rtol=1e-10, atol=1e-13)
+    assert held.t[rel][0] == pytest.approx(0.0)

@@ -103,8 +103,9 @@ class FlightAero(Protocol):
     name: str
     step_info: dict[str, Any]
 
-    def loads(self) -> np.ndarray:
-        """(X⁺, Z⁺, M⁺) at the current time level."""
+    def loads(self, fresh: bool = False) -> np.ndarray:
+        """(X⁺, Z⁺, M⁺) at the current time level; ``fresh`` after the
+        motion at this level was changed (the release of a held body)."""
         ...
 
     def advance(self) -> np.ndarray:
@@ -141,8 +142,8 @@ class _Memoryless(abc.ABC):
     def _at(self, t: float) -> np.ndarray:
         """(X⁺, Z⁺, M⁺) at CFD time t."""
 
-    def loads(self) -> np.ndarray:
-        """(X⁺, Z⁺, M⁺) at the current time level."""
+    def loads(self, fresh: bool = False) -> np.ndarray:
+        """(X⁺, Z⁺, M⁺) at the current time level (always evaluated anew)."""
         return self._at(self.step * self.dt)
 
     def advance(self) -> np.ndarray:
@@ -283,8 +284,11 @@ class CFDFlight:
         """The last cycle of the initial flow's run (``None`` from rest)."""
         return None if self._held_loads is None else self._held_loads.copy()
 
-    def loads(self) -> np.ndarray:
-        """(X⁺, Z⁺, M⁺) of both wings about the CM at the solver's time."""
+    def loads(self, fresh: bool = False) -> np.ndarray:
+        """(X⁺, Z⁺, M⁺) of both wings about the CM at the solver's time;
+        ``fresh``: the motion at this time changed since the last step."""
+        if fresh:
+            self.solver.motion_changed()
         F_w, M_w = (np.asarray(v, dtype=np.float64) for v in self.solver.loads())
         CV, CH, CM = self.setup.coefficients(self.solver.t, F_w, M_w)
         return np.array([CH, -CV, CM])

@@ -332,12 +332,14 @@ class Flight:
         spb = s.steps_per_beat
         if self.step == s.hold_beats * spb and s.hold_beats:
             a = self.history.as_array()
-            loads = a[-1, 7:10]
             self._set_reference(a[-spb:, 7:10])
             y = np.zeros(len(STATE_NAMES))
             y[:4] = self.reference + s.x0
+            # the loads at the release see the released body's velocity
+            self.track.set(self.t, y, np.zeros_like(y))
+            loads = self.aero.loads(fresh=True)
             self.coupler.release(y, loads)
-            self.history.rows[-1][1:7] = list(y)
+            self.history.rows[-1][1:10] = list(y) + list(loads)
             self.track.set(self.t, self.coupler.y, self.coupler.rate)
         if s.controller is not None and not self._held(self.step):
             self.schedule.update(self.t, s.controller(self.coupler.y[:4] - self.reference))

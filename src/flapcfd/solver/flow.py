@@ -550,6 +550,12 @@ class FlowSolver:
         """Run on :attr:`threads` numba threads, restoring the count after."""
         return using_threads(self.threads)
 
+    def motion_changed(self) -> None:
+        """Forget the frame state computed for the current time: the motion
+        was changed at this time (a free body released), so the next
+        evaluation recomputes the grid fluxes and boundary values."""
+        self._frame_time = None
+
     def _set_frame(self, t: float) -> None:
         """Frame motion, grid fluxes, Dirichlet ghosts and sources at time t."""
         if self._frame_time == t:
