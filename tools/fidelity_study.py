@@ -56,17 +56,17 @@ def _axis(a: float) -> dict[str, dict[str, Any]]:
     return {"wing": {"pitch_axis": a}}
 
 
-#: The queue, in the order it is worked through: the pitch-axis hover on
-#: coarse, the time-step series on smoke, the three-point pipeline per pitch
-#: axis on smoke, the time step on coarse, the three-point pipeline per pitch
-#: axis on coarse, and the grid series at 96 steps per beat on medium.
+#: The queue, in the order it is worked through: the three-point pipeline
+#: per pitch axis on smoke, the time-step series on smoke, the pitch-axis
+#: hover on coarse, the time step on coarse, the three-point pipeline per
+#: pitch axis on coarse, and the grid series at 96 steps per beat on medium.
 JOBS: tuple[Job, ...] = (
-    *(Job(f"hover-coarse-axis{a}", "hover", "cases/hoverfly.toml", "coarse", _axis(a))
-      for a in (0.2, 0.3, 0.4, 0.5)),
+    *(Job(f"pipeline3-smoke-axis{a}", "pipeline", "cases/hoverfly-3point.toml", "smoke",
+          _axis(a)) for a in (0.2, 0.4, 0.3, 0.5)),
     *(Job(f"hover-smoke-spc{n}", "hover", "cases/hoverfly.toml", "smoke",
           {"cfd": {"steps_per_cycle": n}}) for n in (48, 96, 192)),
-    *(Job(f"pipeline3-smoke-axis{a}", "pipeline", "cases/hoverfly-3point.toml", "smoke",
-          _axis(a)) for a in (0.2, 0.3, 0.4, 0.5)),
+    *(Job(f"hover-coarse-axis{a}", "hover", "cases/hoverfly.toml", "coarse", _axis(a))
+      for a in (0.2, 0.3, 0.4, 0.5)),
     Job("hover-coarse-spc192", "hover", "cases/hoverfly.toml", "coarse",
         {"cfd": {"steps_per_cycle": 192}}),
     *(Job(f"pipeline3-coarse-axis{a}", "pipeline", "cases/hoverfly-3point.toml", "coarse",
