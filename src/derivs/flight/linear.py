@@ -65,7 +65,16 @@ def linear_flight(model: LinearModel, x0: np.ndarray, t: np.ndarray,
     x0 = np.asarray(x0, dtype=float)
     A = model.A
     if controller is None:
-        x = np.array([scipy.linalg.expm(A * tk) @ x0 for tk in t])
+        dt = np.diff(t)
+        if t.size > 2 and np.allclose(dt, dt[0], rtol=1e-9, atol=0.0):
+            # equal steps (a simulation's times): propagate by exp(A dt)
+            step = scipy.linalg.expm(A * dt[0])
+            x = np.empty((t.size, x0.size))
+            x[0] = scipy.linalg.expm(A * t[0]) @ x0
+            for k in range(1, t.size):
+                x[k] = step @ x[k - 1]
+        else:
+            x = np.array([scipy.linalg.expm(A * tk) @ x0 for tk in t])
         return x, np.zeros((t.size, 4))
     if model.B is None:
         raise ValueError("a closed loop needs the control derivatives (B)")
