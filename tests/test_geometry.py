@@ -15,6 +15,7 @@ from flapcfd.wing.geometry import (
     beta_parameters,
     graded_breaks,
     planform_moments,
+    shape_law_r1,
     stadium_arclength,
     stadium_point,
     two_sided_stretching,
@@ -137,6 +138,57 @@ def test_impossible_beta_planform_is_an_error(text):
     case = _with(text, "r2_over_R = 0.578", "r2_over_R = 0.45")
     with pytest.raises(ConfigError, match=r"wing\.toml: insect\.r2_over_R = 0\.45 gives no beta"):
         Planform.from_case(case)
+
+
+@pytest.mark.parametrize("dr1", [-0.015, 0.0, 0.015])
+def test_r1_key_sets_the_beta_planforms_first_moment_and_keeps_r2(hoverfly_case, dr1):
+    """wing.r1_over_R (0: the shape law) is the planform's quadrature r̂1, up
+    to the small effect of the closure onto the end chord; S, c̄ and r̂2 stay."""
+    r1 = shape_law_r1(0.578) + dr1
+    case = hoverfly_case.with_values(wing={"r1_over_R": r1}) if dr1 else hoverfly_case
+    pf = Planform.from_case(case)
+    assert pf.moments["r1_hat"] == pytest.approx(r1, abs=1.5e-3)
+    assert pf.moments["r2_hat"] == pytest.approx(0.578, rel=1e-3)
+    assert abs(pf.errors()["S"]) < 1e-10 and abs(pf.errors()["cbar"]) < 1e-10
+    p, q, used = beta_parameters(0.578, r1 if dr1 else 0.0)
+    assert used == pytest.approx(r1, rel=1e-12)
+    assert p / (p + q) == pytest.approx(r1, rel=1e-12)  # the unclosed beta function's r̂1
+    assert np.sqrt(p * (p + 1) / ((p + q) * (p + q + 1))) == pytest.approx(0.578, rel=1e-12)
+
+
+def test_shape_law_value_given_explicitly_is_the_default_planform(hoverfly_case):
+    pf0 = Planform.from_case(hoverfly_case)
+    pf1 = Planform.from_case(hoverfly_case.with_values(wing={"r1_over_R": shape_law_r1(0.578)}))
+    y = np.linspace(0.0, pf0.R, 57)
+    np.testing.assert_allclose(pf1.chord(y), pf0.chord(y), rtol=1e-12)
+
+
+@pytest.mark.parametrize("r1", [0.49, 0.578, 0.6])
+def test_r1_key_without_a_closing_beta_planform_is_an_error_naming_it(text, r1):
+    case = _with(text, "pitch_axis = 0.2", f"pitch_axis = 0.2\nr1_over_R = {r1}")
+    with pytest.raises(ConfigError, match=rf"wing\.toml: wing\.r1_over_R = {r1:g} with "
+                       r"insect\.r2_over_R = 0\.578 gives no beta-function planform .*p > 1"):
+        Planform.from_case(case)
+
+
+def test_r1_key_with_a_table_planform_is_an_error(text):
+    rows = _beta_rows()
+    body = ",\n".join(f"  [{r:.9f}, {le:.9f}, {te:.9f}]" for r, le, te in rows)
+    bad = text.replace('planform = "beta"', f'planform = "table"\nr1_over_R = 0.52\n'
+                       f'planform_table = [\n{body}\n]')
+    with pytest.raises(ConfigError, match=r"wing\.r1_over_R = 0\.52 is given but "
+                       r"wing\.planform = 'table'"):
+        case_from_text(bad, "wing.toml")
+
+
+def test_r1_key_at_its_default_leaves_the_physics_signature_as_before(hoverfly_case):
+    """Results files and checkpoints written before the key existed keep
+    their signature: the key enters it only when set."""
+    from flapcfd.case import physics_signature
+
+    assert "r1_over_R" not in physics_signature(hoverfly_case)["wing"]
+    moved = hoverfly_case.with_values(wing={"r1_over_R": 0.51})
+    assert physics_signature(moved)["wing"]["r1_over_R"] == 0.51
 
 
 def test_stadium_arclength_inverts_stadium_point():

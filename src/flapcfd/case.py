@@ -18,7 +18,7 @@ from typing import Any
 from flapcfd.config import ConfigError, Field, Table, dump_toml, parse_toml, read_toml, validate
 
 __all__ = ["Case", "Reference", "load_case", "case_from_text", "CASE_SCHEMA", "DERIVS_TABLES",
-           "RUN_CONTROL_KEYS", "physics_signature", "signature_differences",
+           "RUN_CONTROL_KEYS", "SIGNATURE_DEFAULTS", "physics_signature", "signature_differences",
            "DICKINSON_1999_LIFT", "DICKINSON_1999_DRAG"]
 
 DERIVS_TABLES = ("trim", "series", "analysis")
@@ -36,6 +36,13 @@ RUN_CONTROL_KEYS = frozenset({
     ("cfd", "min_cycles"),
     ("cfd", "periodic_tolerance"),
 })
+#: Keys added after results files were first written, with the value that
+#: reproduces the flow from before they existed: :func:`physics_signature`
+#: leaves such a key out while it holds that value, so that the run stores and
+#: checkpoints written before the key existed stay valid.
+SIGNATURE_DEFAULTS = {
+    ("wing", "r1_over_R"): 0.0,
+}
 #: Tables that never enter a CFD run's flow: the case's names, the derivs
 #: pipeline's tables, and the quasi-steady model's coefficients.
 _NON_FLOW_TABLES = ("case", "quasi_steady", *DERIVS_TABLES)
@@ -98,6 +105,12 @@ CASE_SCHEMA: dict[str, Table] = {
             "pitch_axis": F(
                 "float", "pitch (flip) axis position behind the leading edge, fraction of local "
                 "chord [model choice]", default=0.2, lo=0, hi=1,
+            ),
+            "r1_over_R": F(
+                "float", "radius of the first moment of wing area over R for planform = 'beta' "
+                "[model choice]: 0 takes it from Ellington's shape law r2/R = 0.929 "
+                "(r1/R)^0.732; otherwise the beta function's p, q follow from this r1/R and "
+                "insect.r2_over_R and must both exceed 1", default=0.0, lo=0, hi=1, hi_open=True,
             ),
         },
     ),
@@ -330,9 +343,16 @@ def physics_signature(case: Case) -> dict[str, dict[str, Any]]:
 
     A restart must agree with its run file on all of it, and the pipeline's
     run store keys its CFD runs by it, so that the two never disagree about
-    which runs may be continued or reused.
+    which runs may be continued or reused.  A key of
+    :data:`SIGNATURE_DEFAULTS` at its listed value is left out (it was added
+    later, and that value is the flow from before).
     """
-    return {t: {k: v for k, v in sorted(vals.items()) if (t, k) not in RUN_CONTROL_KEYS}
+    def kept(t: str, k: str, v: Any) -> bool:
+        if (t, k) in RUN_CONTROL_KEYS:
+            return False
+        return not ((t, k) in SIGNATURE_DEFAULTS and v == SIGNATURE_DEFAULTS[(t, k)])
+
+    return {t: {k: v for k, v in sorted(vals.items()) if kept(t, k, v)}
             for t, vals in sorted(case.tables.items()) if t not in _NON_FLOW_TABLES}
 
 
@@ -446,6 +466,11 @@ def _check_consistency(t: dict[str, dict[str, Any]], source: str) -> None:
             raise ConfigError(
                 f"{source}: wing.planform_table needs at least 3 rows [r/R, le, te]"
             )
+        if w["r1_over_R"] != 0.0:
+            raise ConfigError(
+                f"{source}: wing.r1_over_R = {w['r1_over_R']:g} is given but wing.planform = "
+                "'table' (a table's outline has its own moments; r1_over_R shapes the 'beta' "
+                "planform only)")
     elif w["planform_table"]:
         raise ConfigError(f"{source}: wing.planform_table is given but wing.planform = 'beta'")
     _check_derived(t, source)

@@ -78,6 +78,7 @@ GRID_KEYS = (
     ("wing", "planform_table"),
     ("wing", "thickness_over_chord"),
     ("wing", "pitch_axis"),
+    ("wing", "r1_over_R"),
     ("cfd", "level"),
 )
 

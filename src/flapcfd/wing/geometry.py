@@ -8,7 +8,8 @@ span from the hinge (y = r), ``x`` along the chord towards the leading edge,
 Planform
     ``planform = 'beta'``: Ellington's beta-function chord
     c(r̂) = (S/R) r̂^(p−1) (1 − r̂)^(q−1) / B(p, q), r̂ = r/R, with p, q from
-    r̂1, r̂2 (r̂1 from Ellington's shape law r̂2 = 0.929 r̂1^0.732).  The
+    r̂1, r̂2 (r̂1 the case's ``wing.r1_over_R``, or from Ellington's shape law
+    r̂2 = 0.929 r̂1^0.732 when that is 0).  The
     beta function closes to zero chord at root and tip; a zero chord would
     give the grid degenerate cells, so the chord is closed smoothly onto a
     small end chord (:data:`END_CHORD`) with the smooth maximum
@@ -58,6 +59,7 @@ __all__ = [
     "Wing",
     "beta_chord",
     "beta_parameters",
+    "shape_law_r1",
     "planform_moments",
     "quadrature_rule",
     "graded_breaks",
@@ -80,31 +82,48 @@ _CLOSURE_POWER = 4  # exponent of the smooth maximum: zero chord slope at the en
 _ArrayFn = Callable[[np.ndarray], np.ndarray]
 
 
-def beta_parameters(r2_hat: float) -> tuple[float, float, float]:
-    """Ellington's beta-function parameters for a given r̂2.
+def shape_law_r1(r2_hat: float) -> float:
+    """r̂1 from Ellington's (1984) shape law r̂2 = 0.929 r̂1^0.732."""
+    return (r2_hat / 0.929) ** (1.0 / 0.732)
+
+
+def beta_parameters(r2_hat: float, r1_hat: float = 0.0) -> tuple[float, float, float]:
+    """Ellington's beta-function parameters for given moments r̂1, r̂2.
 
     Parameters
     ----------
     r2_hat : float
         Non-dimensional radius of the second moment of area, r2/R.
+    r1_hat : float
+        Non-dimensional radius of the first moment, r1/R (the case's
+        ``wing.r1_over_R``); 0 takes it from the shape law
+        (:func:`shape_law_r1`).
 
     Returns
     -------
     p, q, r1_hat : float
-        Exponents of the beta function and the first-moment radius from the
-        shape law r̂2 = 0.929 r̂1^0.732.
+        Exponents of the beta function and the first-moment radius used.
 
     Raises
     ------
     ConfigError
         If no beta function with p, q > 1 (a chord that closes at root and
-        tip) has these moments.
+        tip) has these moments; the message names ``wing.r1_over_R`` when
+        r̂1 was given, ``insect.r2_over_R`` otherwise.
     """
-    r1 = (r2_hat / 0.929) ** (1.0 / 0.732)
+    given = r1_hat != 0.0
+    r1 = r1_hat if given else shape_law_r1(r2_hat)
     var = r2_hat**2 - r1**2
     bracket = r1 * (1.0 - r1) / var - 1.0 if var > 0 else -1.0
     p, q = r1 * bracket, (1.0 - r1) * bracket
     if not (p > 1.0 and q > 1.0):
+        if given:
+            raise ConfigError(
+                f"wing.r1_over_R = {r1_hat:g} with insect.r2_over_R = {r2_hat:g} gives no "
+                f"beta-function planform that closes at root and tip (p = {p:.4g}, "
+                f"q = {q:.4g}; need p > 1 and q > 1: r1/R below r2/R and close enough to it; "
+                f"the shape law gives {shape_law_r1(r2_hat):.4g}, 0 takes that)"
+            )
         raise ConfigError(
             f"insect.r2_over_R = {r2_hat:g} gives no beta-function planform that closes at "
             f"root and tip (r1/R = {r1:.4g}, p = {p:.4g}, q = {q:.4g}; need p > 1 and q > 1)"
@@ -282,7 +301,7 @@ class Planform:
         a = wing["pitch_axis"]
         if wing["planform"] == "beta":
             try:
-                p, q, _ = beta_parameters(r2_hat)
+                p, q, _ = beta_parameters(r2_hat, wing["r1_over_R"])
             except ConfigError as exc:
                 raise ConfigError(f"{case.source}: {exc}") from None
 
