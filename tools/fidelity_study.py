@@ -59,7 +59,9 @@ def _axis(a: float) -> dict[str, dict[str, Any]]:
 #: The queue, in the order it is worked through: the pitch-axis hover on
 #: coarse, the time-step series on smoke, the three-point pipeline per pitch
 #: axis on smoke, the time step on coarse, the three-point pipeline per pitch
-#: axis on coarse, and the grid series at 96 steps per beat on medium.
+#: axis on coarse, the grid series at 96 steps per beat on medium, and the
+#: sensitivity to the planform's r̂1 (shape law ± 0.015) and the flip duration
+#: (20 %, 30 %) at the pitch axis 0.4 on smoke and coarse (docs/model-choices.md).
 JOBS: tuple[Job, ...] = (
     *(Job(f"hover-coarse-axis{a}", "hover", "cases/hoverfly.toml", "coarse", _axis(a))
       for a in (0.2, 0.3, 0.4, 0.5)),
@@ -73,6 +75,12 @@ JOBS: tuple[Job, ...] = (
           _axis(a)) for a in (0.4, 0.2, 0.3, 0.5)),
     Job("hover-medium-spc96", "hover", "cases/hoverfly.toml", "medium",
         {"cfd": {"steps_per_cycle": 96}}),
+    *(Job(f"pipeline3-{level}-axis0.4-{tag}", "pipeline", "cases/hoverfly-3point.toml", level,
+          keys) for level in ("smoke", "coarse") for tag, keys in (
+              ("r1-0.508", {"wing": {"pitch_axis": 0.4, "r1_over_R": 0.5079}}),
+              ("r1-0.538", {"wing": {"pitch_axis": 0.4, "r1_over_R": 0.5379}}),
+              ("flip-0.20", {"wing": {"pitch_axis": 0.4}, "kinematics": {"flip_fraction": 0.2}}),
+              ("flip-0.30", {"wing": {"pitch_axis": 0.4}, "kinematics": {"flip_fraction": 0.3}}))),
 )
 
 
