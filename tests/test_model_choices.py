@@ -112,6 +112,21 @@ def test_calibration_and_validation_arithmetic(quick):
     assert all(abs(data["published"][n]) >= 0.1 for n in mc.VALIDATION + mc.CALIBRATION)
 
 
+def test_sensitivity_is_the_change_over_each_choices_range(quick):
+    data, _ = quick
+    d0, d4, dr = data["variants"]
+    sens = mc.sensitivity(data)
+    assert list(sens) == ["pitch axis", "r̂1"]  # no flip variant in this set
+    assert sens["pitch axis"]["range"] == (0.2, 0.4)
+    pub = data["published"]
+    assert sens["pitch axis"]["by"]["Ma2"] == pytest.approx(
+        (d4["derivatives"]["Ma2"] - d0["derivatives"]["Ma2"]) / abs(pub["Ma2"]))
+    assert sens["r̂1"]["by"]["Zq"] == pytest.approx(
+        (dr["derivatives"]["Zq"] - d0["derivatives"]["Zq"]) / 0.1)  # |published| < 0.1
+    assert "| derivative | published | pitch axis 0.2 → 0.4 | r̂1 0.5229 → 0.5379 |" in \
+        mc.qs_markdown(data)
+
+
 def test_cfd_reader_takes_the_files_that_exist_and_lists_the_rest(quick, tmp_path):
     _, work = quick
     files = [work / "default.h5", work / "axis-0.4.h5", tmp_path / "pipeline3-coarse-axis0.3.h5"]
@@ -121,6 +136,14 @@ def test_cfd_reader_takes_the_files_that_exist_and_lists_the_rest(quick, tmp_pat
     text = mc.cfd_markdown(data)
     assert "Not there yet: `pipeline3-coarse-axis0.3.h5`." in text
     assert "quasi-steady, axis 0.4 (5-point)" in text
+    assert "| published | quasi-steady a 0.2 | quasi-steady a 0.4 |" in text
+    busy = tmp_path / "busy.h5"
+    busy.write_bytes((work / "default.h5").read_bytes())
+    (tmp_path / "busy.h5.lock").write_text("pid\n")
+    assert mc.cfd_data([busy])["unfinished"] == [
+        "busy.h5: being written (its pipeline's lock file is there)"]
+    (tmp_path / "half.h5").write_bytes(b"not hdf5")
+    assert mc.cfd_data([tmp_path / "half.h5"])["unfinished"][0].startswith("half.h5: ")
     empty = mc.cfd_markdown(mc.cfd_data(mc.cfd_files(tmp_path)))
     assert "No finished CFD pipeline file was found." in empty
     assert "`pipeline3-smoke-axis0.2.h5`" in empty and "`pipeline3-coarse-axis0.5.h5`" in empty
@@ -133,12 +156,14 @@ def test_sections_render_again_from_the_kept_numbers(quick, tmp_path, monkeypatc
     doc.write_text("# Choices\n\nhand-written\n")
     monkeypatch.setattr(mc, "qs_data", lambda: data)
     assert mc.main(["qs", "--doc", str(doc)]) == 0
-    assert mc.main(["cfd", str(work / "default.h5"), str(tmp_path / "nothing.h5"),
+    assert mc.main(["cfd", str(work / "default.h5"), "--study-dir", str(tmp_path / "study"),
                     "--doc", str(doc)]) == 0
     written = doc.read_text()
     assert written.startswith("# Choices\n\nhand-written\n")
     assert "<!-- BEGIN model-choices-qs -->" in written
     assert "<!-- BEGIN model-choices-cfd -->" in written
+    assert "`pipeline3-coarse-axis0.4.h5`" in written  # the study's, not there
+    assert "| quasi-steady, axis 0.2 (5-point) |" in written  # the file given
     kept = markdown.data_path(doc, "model-choices-qs")
     assert kept == tmp_path / "docs" / "data" / "choices.model-choices-qs.json"
     assert mc.qs_markdown(markdown.section_data(doc, "model-choices-qs")) == mc.qs_markdown(data)

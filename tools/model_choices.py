@@ -1,8 +1,8 @@
 """The model choices the study leaves open, measured: tables for ``docs/model-choices.md``.
 
     python -m tools.model_choices qs  [--doc docs/model-choices.md] [--from-json] [--no-doc]
-    python -m tools.model_choices cfd [FILE ...] [--doc docs/model-choices.md] [--from-json]
-                                      [--no-doc]
+    python -m tools.model_choices cfd [FILE ...] [--study-dir DIR] [--doc docs/model-choices.md]
+                                      [--from-json] [--no-doc]
 
 ``qs`` runs the whole pipeline (trim, series, derivatives, linear analysis)
 with the quasi-steady model for every variant of :data:`VARIANTS` — the
@@ -12,9 +12,10 @@ the beat — each varied alone from ``cases/hoverfly.toml`` and each read
 from its own case file (``cases/hoverfly-axis-0.4.toml`` …), plus the
 combination :data:`RECOMMENDED` (a few seconds each).  ``cfd`` reads the
 results files of the background CFD study (``tools.fidelity_study``: the
-three-point pipelines per pitch axis on smoke and coarse, :func:`cfd_files`)
-that exist, and any other results files given; it runs nothing and reports
-which of the expected files are missing.
+three-point pipelines per pitch axis on smoke and coarse, :func:`cfd_files`,
+and its other ``pipeline3-*.h5``, in ``--study-dir``, default
+``results/studies/pipelines``) that exist, and any other results files
+given; it runs nothing and reports which of the expected files are missing.
 
 Both print the tables and write them into the section ``model-choices-qs``
 or ``model-choices-cfd`` of the page, with the numbers they are rendered
@@ -64,14 +65,15 @@ from tools import markdown
 
 __all__ = [
     "VARIANTS", "RECOMMENDED", "CALIBRATION", "VALIDATION", "Variant", "cfd_files",
-    "read_results", "qs_data", "cfd_data", "calibration", "validation", "qs_markdown",
+    "read_results", "qs_data", "cfd_data", "calibration", "sensitivity", "validation",
+    "qs_markdown",
     "cfd_markdown", "main",
 ]
 
 REPO = Path(__file__).resolve().parents[1]
 BASE_CASE = REPO / "cases" / "hoverfly.toml"
 PUBLISHED_SET = REPO / "cases" / "hoverfly-published-derivatives.toml"
-STUDY_DIR = Path("/work/main/results/studies/pipelines")
+STUDY_DIR = REPO / "results" / "studies" / "pipelines"
 DOC = "docs/model-choices.md"
 
 NAMES = (*STABILITY_NAMES, *CONTROL_NAMES)
@@ -291,13 +293,20 @@ def cfd_data(paths: list[str | Path]) -> dict[str, Any]:
         if not p.exists():
             missing.append(str(p))
             continue
+        if p.with_name(p.name + ".lock").exists():  # never open a file a pipeline writes
+            unfinished.append(f"{p.name}: being written (its pipeline's lock file is there)")
+            continue
         try:
             res = read_results(p)
         except (OSError, ValueError, KeyError) as exc:
-            unfinished.append(f"{p}: {exc}")
+            why = str(exc).removeprefix(f"{p}: ")
+            unfinished.append(f"{p.name}: {why}")
             continue
         c = res["choices"]
         res.update(name=p.stem, group=f"{res['model']} {res['level'] or ''}".strip(),
+                   short=f"{res['level'] or res['model']} a {c['pitch_axis']:g}"
+                   + (f" r̂1 {c['r1_over_R']:.3f}" if abs(c["r1_over_R"] - _R1) > 1e-4 else "")
+                   + (f" flip {c['flip_fraction']:g}" if c["flip_fraction"] != 0.25 else ""),
                    label=f"{res['level'] or res['model']}, axis {c['pitch_axis']:g}"
                    + (f", r̂1 {c['r1_over_R']:.4f}" if abs(c["r1_over_R"] - _R1) > 1e-4 else "")
                    + (f", flip {c['flip_fraction']:g}" if c["flip_fraction"] != 0.25 else "")
@@ -380,6 +389,50 @@ def calibration(data: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+_CHOICES = (("pitch_axis", "pitch axis"), ("r1_over_R", "r̂1"), ("flip_fraction", "flip"))
+
+
+def sensitivity(data: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """How much each choice moves each derivative: for each choice, over the
+    variants that differ from the default variant (the first) in that choice
+    alone, the derivative at the largest value minus that at the smallest,
+    divided by max(|published|, 0.1) (the published size, floored where the
+    published value is too small to say much, docs/method.md §9).  Keys:
+    choice -> ``{"range": (lo, hi), "by": {name: relative change}}``."""
+    vs = data["variants"]
+    if not vs:
+        return {}
+    base = vs[0]["choices"]
+    pub = data["published"]
+    out = {}
+    for key, label in _CHOICES:
+        fam = [v for v in vs if all(abs(v["choices"][k] - base[k]) < 1e-9
+                                    for k, _ in _CHOICES if k != key)]
+        fam = sorted(fam, key=lambda v: v["choices"][key])
+        if len(fam) < 2 or fam[0]["choices"][key] == fam[-1]["choices"][key]:
+            continue
+        lo, hi = fam[0], fam[-1]
+        out[label] = {"range": (lo["choices"][key], hi["choices"][key]),
+                      "by": {n: (hi["derivatives"][n] - lo["derivatives"][n])
+                             / max(abs(pub[n]), 0.1) for n in NAMES}}
+    return out
+
+
+def _sensitivity_table(data: dict[str, Any]) -> str:
+    sens = sensitivity(data)
+    if not sens:
+        return ""
+    first = next(iter(sens.values()))["by"]
+    order = sorted(NAMES, key=lambda n: -abs(first[n]))
+    head = ["derivative", "published",
+            *(f"{c} {lo:.4g} → {hi:.4g}" for c, e in sens.items() for lo, hi in [e["range"]])]
+    rows = [[f"{_LABEL[n]}⁺", _f(data["published"][n], "+.2f"),
+             *(_f(e["by"][n], "+.2f") for e in sens.values())] for n in order]
+    return ("Sensitivity: the change of each derivative over each choice's range (the others "
+            "at the default), over max(\\|published\\|, 0.1); sorted by the first choice's:\n\n"
+            + md_table(head, rows))
+
+
 def validation(v: dict[str, Any], pub: dict[str, float]) -> dict[str, Any]:
     """How one variant does on the published numbers the calibration did not
     use: the signs and the median and largest relative error of the
@@ -423,6 +476,8 @@ def _trim_table(data: dict[str, Any]) -> str:
 
 
 def _short(v: dict[str, Any]) -> str:
+    if "short" in v:
+        return v["short"]
     return v["name"].replace("axis-", "a ").replace("flip-", "flip ").replace("r1-", "r̂1 ")
 
 
@@ -493,6 +548,7 @@ def _tables(data: dict[str, Any], errors: bool) -> list[str]:
         + ("± the file's error bar where it has one):" if errors else
            "the model's fits are exact to the digits shown):"),
         _derivative_table(data, NAMES, errors),
+        *([t] if (t := _sensitivity_table(data)) else []),
         _calibration_text(data),
         "Validation: the " + ", ".join(f"{_LABEL[n]}⁺" for n in VALIDATION)
         + " (every published derivative of size ≥ 0.1 not used for the choice), the trim "
@@ -525,7 +581,7 @@ def cfd_markdown(data: dict[str, Any]) -> str:
         parts.append("Not there yet: " + ", ".join(f"`{Path(p).name}`"
                                                    for p in data["missing"]) + ".")
     if data["unfinished"]:
-        parts.append("Not finished: " + "; ".join(f"`{u}`" for u in data["unfinished"]) + ".")
+        parts.append("Not finished: " + "; ".join(data["unfinished"]) + ".")
     parts.append("Written by `python -m tools.model_choices cfd` (reads the files of "
                  "`python -m tools.fidelity_study run`; runs nothing).")
     return "\n\n".join(parts)
@@ -551,8 +607,8 @@ def main(argv: list[str] | None = None) -> int:
                        "<doc folder>/data/<doc>.<section>.json")
         s.add_argument("--no-doc", action="store_true", help="print only, write nothing")
         if name == "cfd":
-            s.add_argument("files", nargs="*", help="results files (default: the study's, "
-                           f"in {STUDY_DIR})")
+            s.add_argument("files", nargs="*", help="more results files to read besides "
+                           "the study's")
             s.add_argument("--study-dir", default=str(STUDY_DIR),
                            help="folder of the study's pipeline files")
     args = p.parse_args(argv)
@@ -567,7 +623,7 @@ def main(argv: list[str] | None = None) -> int:
         elif args.what == "qs":
             data = qs_data()
         else:
-            files = args.files or [*cfd_files(args.study_dir), *_other_files(args.study_dir)]
+            files = [*cfd_files(args.study_dir), *_other_files(args.study_dir), *args.files]
             data = cfd_data(files)
         text = render(data)
     except (OSError, ValueError, KeyError) as e:
