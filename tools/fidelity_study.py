@@ -57,15 +57,28 @@ def _axis(a: float) -> dict[str, dict[str, Any]]:
 
 
 #: The queue, in the order it is worked through: the three-point pipeline
-#: per pitch axis on smoke, the time-step series on smoke, the pitch-axis
-#: hover on coarse, the time step on coarse, the three-point pipeline per
-#: pitch axis on coarse, the grid series at 96 steps per beat on medium, and
-#: the sensitivity to the planform's r̂1 (shape law ± 0.015) and the flip
-#: duration (20 %, 30 %) at the pitch axis 0.4 on smoke and coarse
-#: (docs/model-choices.md).
+#: per pitch axis on smoke and the sensitivity to the planform's r̂1 (shape
+#: law ± 0.015) and the flip duration (20 %, 30 %) at the pitch axis 0.4
+#: (docs/model-choices.md), the time-step series on smoke, the pitch-axis
+#: hover on coarse, the time step on coarse, the three-point pipelines on
+#: coarse (per axis, then the sensitivity), the grid series at 96 steps per
+#: beat on medium.
+def _sensitivity(level: str) -> tuple[Job, ...]:
+    """The r̂1 and flip-duration variants at the pitch axis 0.4 on ``level``."""
+    variants = (
+        ("r1-0.508", {"wing": {"pitch_axis": 0.4, "r1_over_R": 0.5079}}),
+        ("r1-0.538", {"wing": {"pitch_axis": 0.4, "r1_over_R": 0.5379}}),
+        ("flip-0.20", {"wing": {"pitch_axis": 0.4}, "kinematics": {"flip_fraction": 0.2}}),
+        ("flip-0.30", {"wing": {"pitch_axis": 0.4}, "kinematics": {"flip_fraction": 0.3}}),
+    )
+    return tuple(Job(f"pipeline3-{level}-axis0.4-{tag}", "pipeline", "cases/hoverfly-3point.toml",
+                     level, keys) for tag, keys in variants)
+
+
 JOBS: tuple[Job, ...] = (
     *(Job(f"pipeline3-smoke-axis{a}", "pipeline", "cases/hoverfly-3point.toml", "smoke",
           _axis(a)) for a in (0.2, 0.4, 0.3, 0.5)),
+    *_sensitivity("smoke"),
     *(Job(f"hover-smoke-spc{n}", "hover", "cases/hoverfly.toml", "smoke",
           {"cfd": {"steps_per_cycle": n}}) for n in (48, 96, 192)),
     *(Job(f"hover-coarse-axis{a}", "hover", "cases/hoverfly.toml", "coarse", _axis(a))
@@ -74,14 +87,9 @@ JOBS: tuple[Job, ...] = (
         {"cfd": {"steps_per_cycle": 192}}),
     *(Job(f"pipeline3-coarse-axis{a}", "pipeline", "cases/hoverfly-3point.toml", "coarse",
           _axis(a)) for a in (0.4, 0.2, 0.3, 0.5)),
+    *_sensitivity("coarse"),
     Job("hover-medium-spc96", "hover", "cases/hoverfly.toml", "medium",
         {"cfd": {"steps_per_cycle": 96}}),
-    *(Job(f"pipeline3-{level}-axis0.4-{tag}", "pipeline", "cases/hoverfly-3point.toml", level,
-          keys) for level in ("smoke", "coarse") for tag, keys in (
-              ("r1-0.508", {"wing": {"pitch_axis": 0.4, "r1_over_R": 0.5079}}),
-              ("r1-0.538", {"wing": {"pitch_axis": 0.4, "r1_over_R": 0.5379}}),
-              ("flip-0.20", {"wing": {"pitch_axis": 0.4}, "kinematics": {"flip_fraction": 0.2}}),
-              ("flip-0.30", {"wing": {"pitch_axis": 0.4}, "kinematics": {"flip_fraction": 0.3}}))),
 )
 
 
