@@ -189,6 +189,28 @@ CASE_SCHEMA: dict[str, Table] = {
                 "float", "sub-iterate until the residual and div u dropped by this factor",
                 default=1e-2, lo=0, hi=1, lo_open=True, hi_open=True,
             ),
+            "convergence": F(
+                "str", "sub-iteration convergence test, always with the L2 div u drop: "
+                "'global': the residual over the whole grid dropped by residual_drop; 'span': "
+                "the residual over the wing's span sections only (not the cut cells beyond "
+                "root and tip) dropped by residual_drop; 'loads': the wall force and moment "
+                "changed by at most loads_tolerance of their magnitude in each of the last "
+                "loads_window sub-iterations, or the 'global' test holds (docs/solver.md)",
+                default="global", choices=("global", "span", "loads"),
+            ),
+            "divergence_drop": F(
+                "float", "drop of the L2 norm of div u a step needs; 0: residual_drop",
+                default=0.0, lo=0, hi=1, hi_open=True,
+            ),
+            "loads_tolerance": F(
+                "float", "convergence = 'loads': largest change of the wall force and moment "
+                "per sub-iteration, relative to their magnitude",
+                default=1e-4, lo=0, hi=1, lo_open=True, hi_open=True,
+            ),
+            "loads_window": F(
+                "int", "convergence = 'loads': consecutive sub-iterations that must all be "
+                "within loads_tolerance", default=3, lo=1, hi=1000,
+            ),
         },
         optional=True,
     ),

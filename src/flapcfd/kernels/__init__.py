@@ -9,7 +9,7 @@ modules are
 * :mod:`~flapcfd.kernels.boundary` — ghost cells per boundary kind
   (codes in :mod:`~flapcfd.kernels.codes`), wall pressure, wall loads;
 * :mod:`~flapcfd.kernels.sources` — frame term, BDF2 term, given sources,
-  LU-SGS diagonal, residual norm;
+  LU-SGS diagonal, residual norm (and a weighted one);
 * :mod:`~flapcfd.kernels.lusgs` — the LU-SGS sweeps, the wall cells'
   block diagonal and the update;
 * :mod:`~flapcfd.kernels.lines` — line-implicit (i-line) symmetric
@@ -39,7 +39,7 @@ from .lusgs import (
     apply_update, lusgs_sweeps, lusgs_sweeps_kblocks,
     wall_block_diagonal, wall_block_matrix,
 )
-from .sources import add_sources
+from .sources import add_sources, weighted_residual_norm
 
 __all__ = [
     "CUT", "DIRICHLET", "FARFIELD", "KIND_CODES", "PAD", "PERIODIC", "WALL",
@@ -49,4 +49,5 @@ __all__ = [
     "fill_ghost_gradients", "fill_ghosts", "first_nonfinite", "iline_factor",
     "iline_sweeps_kblocks", "jline_sheet_relax", "lusgs_sweeps", "lusgs_sweeps_kblocks",
     "wall_block_diagonal", "wall_block_matrix", "wall_flux", "wall_loads", "wall_pressure",
+    "weighted_residual_norm",
 ]

@@ -88,3 +88,26 @@ def add_sources(q, qn, qnm1, vol, src, has_src, Om, rdt, lam_i, lam_j, lam_k, cf
         sq_partial[i] = acc
         div_partial[i] = dmax
         divsq_partial[i] = dacc
+
+
+@kernel(parallel=True)
+def weighted_residual_norm(res, vol, weight, beta, sq_partial):
+    """Per-slab sums of weight·vol·|r|² with r = R*/vol (continuity row over
+    β), for a cell weight (ni, nj, nk): the squared residual norm of
+    :func:`add_sources` restricted to, or weighted over, part of the grid
+    (the convergence test ``convergence = "span"``).  Reads ``res`` only;
+    the per-slab partial sums keep the result independent of the thread
+    count."""
+    ni, nj, nk = vol.shape
+    for i in prange(ni):
+        acc = 0.0
+        for j in range(nj):
+            for k in range(nk):
+                w = weight[i, j, k]
+                if w == 0.0:
+                    continue
+                rv = 1.0 / vol[i, j, k]
+                dv = res[i, j, k, 0] * rv / beta
+                acc += w * (dv * dv + (res[i, j, k, 1] * rv) ** 2 + (res[i, j, k, 2] * rv) ** 2
+                            + (res[i, j, k, 3] * rv) ** 2) * vol[i, j, k]
+        sq_partial[i] = acc

@@ -37,7 +37,7 @@ from flapcfd.wing.kinematics import Motion
 
 __all__ = [
     "SolverSettings", "StepInfo", "FlowSolver", "SolverDivergence", "SIDES", "OH_BOUNDARIES",
-    "RELAXATIONS",
+    "RELAXATIONS", "CONVERGENCE_TESTS",
 ]
 
 Array = npt.NDArray[np.float64]
@@ -64,6 +64,10 @@ SWEEPS: dict[str, Callable[..., None]] = {
 RELAXATIONS = ("lusgs", "iline", "gmres")
 #: span blocks of the kblocks orderings
 KBLOCKS = 2
+#: sub-iteration convergence tests (``SolverSettings.convergence``): the
+#: residual over the whole grid, the residual over the wing's span sections
+#: only, or the change of the wall loads; each together with the L2 ∇·u drop
+CONVERGENCE_TESTS = ("global", "span", "loads")
 
 
 class SolverDivergence(RuntimeError):
@@ -84,7 +88,36 @@ class SolverSettings:
         A step has converged when the residual (L2 norm over the domain of
         R*/vol, the continuity row over β) and ∇·u (the net numerical volume
         flux per volume, in the norm ``divergence_norm``) have both dropped
-        by this factor from their values at the first sub-iteration.
+        by this factor from their values at the first sub-iteration (the
+        ``"global"`` test of ``convergence``; ∇·u by ``divergence_drop``
+        when that is set).
+    convergence : str
+        The sub-iteration convergence test, one of
+        :data:`CONVERGENCE_TESTS`; ∇·u must always have dropped by
+        ``divergence_drop`` as well:
+        ``"global"`` (the default): the residual over the whole grid dropped
+        by ``residual_drop``;
+        ``"span"``: the residual norm over the cells of the wing's span
+        sections only (the cells k_wall[0] <= k < k_wall[1], every i and
+        j) dropped by ``residual_drop`` from its first value: the collapsed
+        cut cells beyond root and tip, which hold most of the global norm
+        and converge slowest, do not enter (docs/solver.md, "A convergence
+        test for the loads");
+        ``"loads"``: the wall force F and moment M of the iterate (the
+        step's loads, :meth:`FlowSolver.iterate_loads`) changed by at most
+        ``loads_tolerance`` |F| and ``loads_tolerance`` |M| in each of the
+        last ``loads_window`` sub-iterations, or the ``"global"`` test
+        holds, whichever comes first.
+    divergence_drop : float
+        The drop of ∇·u (norm ``divergence_norm``) the step needs, in every
+        test; 0 (the default): ``residual_drop``.
+    loads_tolerance : float
+        With ``convergence = "loads"``: the largest relative change of the
+        wall force and moment per sub-iteration.
+    loads_window : int
+        With ``convergence = "loads"``: the number of consecutive
+        sub-iterations whose load changes must all be within
+        ``loads_tolerance`` (a single small change may be a turning point).
     divergence_norm : str
         Norm of ∇·u in the convergence test: ``"l2"`` (volume-weighted,
         (Σ vol (∇·u)² / Σ vol)^½, the default) or ``"max"`` (max over the
@@ -154,6 +187,10 @@ class SolverSettings:
     max_subiterations: int = 30
     residual_drop: float = 1e-2
     divergence_norm: str = "l2"
+    convergence: str = "global"
+    divergence_drop: float = 0.0
+    loads_tolerance: float = 1e-4
+    loads_window: int = 3
     cfl: float = 1e3
     omega: float = 1.0
     muscl: bool = True
@@ -178,6 +215,16 @@ class SolverSettings:
             raise ValueError(f"residual_drop must lie in (0, 1), got {self.residual_drop}")
         if self.divergence_norm not in ("l2", "max"):
             raise ValueError(f"divergence_norm must be 'l2' or 'max', got {self.divergence_norm!r}")
+        if self.convergence not in CONVERGENCE_TESTS:
+            raise ValueError(f"convergence must be one of {CONVERGENCE_TESTS}, got "
+                             f"{self.convergence!r}")
+        if not 0 <= self.divergence_drop < 1:
+            raise ValueError(f"divergence_drop must lie in (0, 1), or be 0 for residual_drop, "
+                             f"got {self.divergence_drop}")
+        if not 0 < self.loads_tolerance < 1:
+            raise ValueError(f"loads_tolerance must lie in (0, 1), got {self.loads_tolerance}")
+        if self.loads_window < 1:
+            raise ValueError(f"loads_window must be >= 1, got {self.loads_window}")
         if not self.cfl > 0:
             raise ValueError(f"cfl must be positive, got {self.cfl}")
         if not self.omega >= 1:
@@ -196,15 +243,35 @@ class SolverSettings:
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0, got {self.threads}")
 
+    @property
+    def div_drop(self) -> float:
+        """The drop of ∇·u a step needs (``divergence_drop``, else
+        ``residual_drop``)."""
+        return self.divergence_drop or self.residual_drop
+
     @classmethod
     def from_case(cls, case: Any, **overrides: Any) -> SolverSettings:
-        """Settings from a case's ``[cfd]`` table (``beta``,
-        ``max_subiterations``, ``residual_drop``); the others from
-        ``overrides`` or the defaults."""
+        """Settings from a case's ``[cfd]`` table (the keys of
+        :data:`CASE_KEYS`); the others from ``overrides`` or the
+        defaults."""
         cfd = case["cfd"]
-        values = {key: cfd[key] for key in ("beta", "max_subiterations", "residual_drop")}
+        values = {key: cfd[key] for key in CASE_KEYS if key in cfd}
         values.update(overrides)
         return cls(**values)
+
+
+#: The settings a case file's ``[cfd]`` table holds (docs/case-files.md).
+CASE_KEYS = ("beta", "max_subiterations", "residual_drop", "convergence", "divergence_drop",
+             "loads_tolerance", "loads_window")
+
+
+def _loads_within(loads: Array, before: Array, tol: float) -> bool:
+    """Whether force (loads[:3]) and moment (loads[3:]) changed from
+    ``before`` by at most ``tol`` times their magnitude."""
+    for part in (slice(0, 3), slice(3, 6)):
+        if np.linalg.norm(loads[part] - before[part]) > tol * np.linalg.norm(loads[part]):
+            return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -364,6 +431,13 @@ class FlowSolver:
         #: if a list, :meth:`step` appends (residual, L2 ∇·u) of every
         #: sub-iteration's residual evaluation (convergence histories)
         self.sub_history: list[tuple[float, float]] | None = None
+        #: if set, :meth:`step` calls it with the solver after every
+        #: sub-iteration's residual evaluation (the work array then holds R*
+        #: of the iterate and :meth:`iterate_loads` its loads; diagnostics)
+        self.sub_monitor: Callable[[FlowSolver], None] | None = None
+        self._span_weight: Array | None = None  # made on first use ("span" test)
+        self._span_partial = np.zeros(ni)
+        self._check_convergence_test()
 
     # ------------------------------------------------------------------ set-up
     def _build_sides(self, boundaries: dict[str, str],
@@ -486,6 +560,51 @@ class FlowSolver:
                     val = np.where(codes == kn.CUT, mir, val)
                 xcg[tuple(sel_g)] = val
         return xcg
+
+    def _check_convergence_test(self) -> None:
+        """Refuse a convergence test the boundaries cannot support."""
+        test = self.settings.convergence
+        if test in ("span", "loads") and not any(s.has_wall for s in self._sides):
+            raise ValueError(f"convergence = {test!r} needs wall faces (the wing), and this "
+                             "grid's boundaries have none; use 'global'")
+
+    def span_weight(self) -> Array:
+        """The cell weight of the ``"span"`` convergence test (ni, nj, nk):
+        1 in the span sections that hold wall faces on the imin side (the
+        cells k_wall[0] <= k < k_wall[1] of the O-H grid), 0 in the cut
+        sections beyond them; all ones without such a side."""
+        if self._span_weight is None:
+            w = np.zeros(self.shape)
+            side = self._sides[0]
+            if side.has_wall:
+                w[:, :, (side.codes == kn.WALL).any(axis=0)] = 1.0
+            else:
+                w[...] = 1.0
+            self._span_weight = w
+        return self._span_weight
+
+    def span_residual(self) -> float:
+        """The residual norm of the work array (R* of the last
+        :meth:`residual`) over the span cells (:meth:`span_weight`):
+        (Σ_span vol |r|² / Σ_span vol)^½, r = R*/vol, continuity row over β."""
+        w = self.span_weight()
+        kn.weighted_residual_norm(self._res, self._vol, w, self.settings.beta,
+                                  self._span_partial)
+        if getattr(self, "_span_vol", None) is None:
+            self._span_vol = float((w * self._vol).sum())
+        return math.sqrt(self._span_partial.sum() / self._span_vol)
+
+    def iterate_loads(self) -> Array:
+        """Force and moment (6,) on the wall faces of the current iterate,
+        as :meth:`loads` gives them, from the ghosts and gradients of the
+        last :meth:`residual` evaluation (inside :meth:`step`: the iterate
+        of the sub-iteration; no frame change)."""
+        out = np.zeros(6)
+        for s in self._sides:
+            if s.has_wall:
+                kn.wall_loads(self._q, self._grad, self._xcg, s.axis, s.hi, s.codes, s.sface,
+                              s.xf, self.nu, out)
+        return out
 
     # ------------------------------------------------------------------ state
     def set_flow(self, p: npt.ArrayLike, u: npt.ArrayLike, u_prev: npt.ArrayLike | None = None,
@@ -806,21 +925,39 @@ class FlowSolver:
         self._set_frame(t_new)
         self._qnm1[...] = self._qprev
         self._qn[...] = self._q[P:-P, P:-P, P:-P]
-        res0 = div0 = res = div = dl0 = dl = 0.0
+        res0 = div0 = res = div = dl0 = dl = rs0 = 0.0
         n_sub = 0
         converged = False
         use_l2 = st.divergence_norm == "l2"
+        test = st.convergence
+        drop, ddrop = st.residual_drop, st.div_drop
+        loads_prev: Array | None = None
+        calm = 0  # consecutive sub-iterations with the loads within tolerance
         self._line_age = -1
         with self._threads():
             for m in range(st.max_subiterations + 1):
                 res, div, dl = self.residual()
                 if self.sub_history is not None:
                     self.sub_history.append((res, dl))
+                if self.sub_monitor is not None:
+                    self.sub_monitor(self)
                 if m == 0:
                     res0, div0, dl0 = res, div, dl
                 d, d0 = (dl, dl0) if use_l2 else (div, div0)
-                converged = (res <= st.residual_drop * res0 or res == 0.0) and (
-                    d <= st.residual_drop * d0 or d == 0.0)
+                div_ok = d <= ddrop * d0 or d == 0.0
+                converged = (res <= drop * res0 or res == 0.0) and div_ok
+                if test == "span":
+                    rs = self.span_residual()
+                    if m == 0:
+                        rs0 = rs
+                    converged = (rs <= drop * rs0 or rs == 0.0) and div_ok
+                elif test == "loads":
+                    loads = self.iterate_loads()
+                    if loads_prev is not None:
+                        calm = calm + 1 if _loads_within(loads, loads_prev,
+                                                         st.loads_tolerance) else 0
+                    loads_prev = loads
+                    converged = converged or (calm >= st.loads_window and div_ok)
                 if converged or n_sub >= st.max_subiterations or not math.isfinite(res):
                     break
                 if st.relaxation == "gmres":

@@ -1,0 +1,226 @@
+"""The sub-iteration convergence tests of the flow solver
+(``SolverSettings.convergence``: "global", "span", "loads"; docs/solver.md,
+"A convergence test for the loads") on the smoke grid of the hoverfly.
+
+The stopping logic is tested with scripted norms (the solver's residual,
+span residual, loads and sweep replaced by sequences, so the sub-iteration
+at which each test stops is known exactly); the real numerics in one step
+from a perturbed flow, and the case-file keys with their errors.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from flapcfd.case import case_from_text
+from flapcfd.config import ConfigError
+from flapcfd.solver.flow import CONVERGENCE_TESTS, FlowSolver, SolverSettings
+from flapcfd.solver.run import make_setup
+
+
+#: steps from rest after which, on smoke, the residual of the cut cells
+#: beyond the span lags in the next step (global test 48 sub-iterations to
+#: a 1e-3 drop, span test 44; the steps before differ by at most 1)
+LAG_STEP = 23
+
+
+@pytest.fixture(scope="module")
+def smoke(hoverfly_case):
+    """The smoke setup after LAG_STEP steps from rest, each converged by
+    the global test to 1e-3, and its state."""
+    setup = make_setup(hoverfly_case, "smoke", threads=1)
+    setup.solver.settings = SolverSettings(residual_drop=1e-3, max_subiterations=300)
+    for _ in range(LAG_STEP):
+        setup.solver.step()
+    return setup, setup.solver.state()
+
+
+def scripted_step(setup, state, settings, res, span, div, loads=None):
+    """One step of the smoke solver from ``state`` with its norms replaced
+    by functions of the sub-iteration count m (the sweeps done): ``res(m)``,
+    ``span(m)``, ``div(m)`` (L2 and max ∇·u), ``loads(m)`` (6,); the sweep
+    does nothing.  The patches are undone after the step."""
+    s = setup.solver
+    count = [0]
+    patches = {
+        "_sweep": lambda: count.__setitem__(0, count[0] + 1),
+        "residual": lambda: (res(count[0]), div(count[0]), div(count[0])),
+        "span_residual": lambda: span(count[0]),
+    }
+    if loads is not None:
+        patches["iterate_loads"] = lambda: np.asarray(loads(count[0]), dtype=float)
+    s.load_state(state)
+    s.settings = settings
+    vars(s).update(patches)
+    try:
+        return s.step()
+    finally:
+        for name in patches:
+            del vars(s)[name]
+
+
+SLOW = lambda m: 0.9**m  # noqa: E731  the whole grid's residual (the far span lags)
+FAST = lambda m: 0.7**m  # noqa: E731  the span's residual and ∇·u
+FLAT = lambda m: 1.0  # noqa: E731  a ∇·u that does not drop
+CONST_LOADS = lambda m: [1.0, 2.0, 0.5, 0.3, -0.2, 0.1]  # noqa: E731
+
+
+def first(rate, drop):
+    """The first m with rate**m <= drop."""
+    return int(np.ceil(np.log(drop) / np.log(rate) - 1e-12))
+
+
+def test_span_stops_earlier_when_the_far_span_lags(smoke):
+    setup, state = smoke
+    base = SolverSettings(residual_drop=1e-3, max_subiterations=200)
+    g = scripted_step(setup, state, base, res=SLOW, span=FAST, div=FAST)
+    sp = scripted_step(setup, state, dataclasses.replace(base, convergence="span"),
+                       res=SLOW, span=FAST, div=FAST)
+    assert g.converged and sp.converged
+    assert g.n_sub == first(0.9, 1e-3) == 66
+    assert sp.n_sub == first(0.7, 1e-3) == 20
+
+
+def test_span_and_loads_refuse_to_stop_while_div_u_has_not_dropped(smoke):
+    setup, state = smoke
+    for test in ("span", "loads"):
+        st = SolverSettings(convergence=test, residual_drop=1e-3, max_subiterations=40)
+        info = scripted_step(setup, state, st, res=FAST, span=FAST, div=FLAT, loads=CONST_LOADS)
+        assert (info.n_sub, info.converged) == (40, False), test
+
+
+def test_loads_stop_after_the_window_and_the_divergence_drop(smoke):
+    setup, state = smoke
+    st = SolverSettings(convergence="loads", residual_drop=1e-3, divergence_drop=1e-2,
+                        loads_tolerance=1e-4, loads_window=3, max_subiterations=200)
+    # loads constant from the start: the window is full after 3 changes, but
+    # ∇·u needs first(0.7, 1e-2) = 13 sub-iterations
+    info = scripted_step(setup, state, st, res=SLOW, span=SLOW, div=FAST, loads=CONST_LOADS)
+    assert (info.n_sub, info.converged) == (first(0.7, 1e-2), True)
+    # ∇·u converged at once: the window decides (3 changes after the first value)
+    info = scripted_step(setup, state, st, res=SLOW, span=SLOW, div=lambda m: 0.0 if m else 1.0,
+                         loads=CONST_LOADS)
+    assert (info.n_sub, info.converged) == (3, True)
+
+    # loads converging geometrically: relative change 0.5**m * 0.5 / |L| <= 1e-4 ...
+    def loads(m):
+        return np.array(CONST_LOADS(m)) * (1 + 0.5**m)
+
+    info = scripted_step(setup, state, st, res=SLOW, span=SLOW, div=lambda m: 0.0, loads=loads)
+    calm = [m for m in range(1, 60)
+            if np.linalg.norm(loads(m)[:3] - loads(m - 1)[:3])
+            <= 1e-4 * np.linalg.norm(loads(m)[:3])]
+    assert info.n_sub == calm[0] + 2  # three consecutive calm sub-iterations
+    # a single calm change (a turning point) is not enough
+    wobble = lambda m: np.array(CONST_LOADS(m)) * (1.0 if m in (5, 6) else 1 + 0.1 * (m % 2))  # noqa: E731
+    info = scripted_step(setup, state, dataclasses.replace(st, max_subiterations=30),
+                         res=SLOW, span=SLOW, div=lambda m: 0.0, loads=wobble)
+    assert (info.n_sub, info.converged) == (30, False)
+
+
+def test_loads_stop_no_later_than_the_global_test(smoke):
+    setup, state = smoke
+    st = SolverSettings(convergence="loads", residual_drop=1e-3, max_subiterations=200)
+    # loads never calm: the global test (residual and ∇·u 1e-3) stops it
+    info = scripted_step(setup, state, st, res=FAST, span=FAST, div=FAST,
+                         loads=lambda m: [1.0 + (m % 2), 0, 0, 1.0 + (m % 2), 0, 0])
+    assert (info.n_sub, info.converged) == (first(0.7, 1e-3), True)
+
+
+def test_real_step_span_test_stops_before_the_cut_cells_converge(smoke):
+    """A real step where the residual of the cut cells beyond root and tip
+    lags: the span test stops earlier, with the span residual and ∇·u
+    dropped as required and the global residual not yet, and loads within
+    1e-3 of the global test's."""
+    setup, state = smoke
+    s = setup.solver
+    drop = 1e-3
+    got = {}
+    for test in ("global", "span"):
+        s.load_state(state)
+        s.settings = SolverSettings(residual_drop=drop, max_subiterations=300, convergence=test)
+        spans = []
+        s.sub_history = []
+        s.sub_monitor = lambda sv: spans.append(sv.span_residual())
+        try:
+            info = s.step()
+        finally:
+            s.sub_monitor = None
+        hist = np.column_stack([np.array(s.sub_history)[:, 0], spans])
+        s.sub_history = None
+        got[test] = (info, hist, setup.coefficients(s.t, *s.loads()))
+    (g, hg, cg), (sp, hs, cs) = got["global"], got["span"]
+    assert g.converged and sp.converged
+    assert (g.n_sub, sp.n_sub) == (48, 44)
+    # the same iterates up to the span test's stop
+    np.testing.assert_array_equal(hg[:len(hs)], hs)
+    # at the span test's stop the global residual had not dropped yet, the
+    # span residual and ∇·u had; one sub-iteration earlier the span residual not
+    assert hs[-1, 0] > drop * hs[0, 0]
+    assert hs[-1, 1] <= drop * hs[0, 1] < hs[-2, 1]
+    assert sp.div_l2 <= drop * sp.div_l2_0
+    assert np.abs(np.subtract(cg, cs)).max() < 1e-3
+
+
+def test_default_is_the_global_test(hoverfly_case):
+    st = SolverSettings.from_case(hoverfly_case)
+    assert st.convergence == "global" and st.divergence_drop == 0.0
+    assert st.div_drop == st.residual_drop
+    assert CONVERGENCE_TESTS == ("global", "span", "loads")
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(convergence="residual"), r"convergence must be one of \('global', 'span', 'loads'\)"),
+    (dict(loads_tolerance=0.0), r"loads_tolerance must lie in \(0, 1\), got 0.0"),
+    (dict(loads_tolerance=2.0), r"loads_tolerance must lie in \(0, 1\), got 2.0"),
+    (dict(loads_window=0), r"loads_window must be >= 1, got 0"),
+    (dict(divergence_drop=1.0), r"divergence_drop must lie in \(0, 1\), or be 0"),
+    (dict(divergence_drop=-1e-3), r"divergence_drop must lie in \(0, 1\), or be 0"),
+])
+def test_bad_settings_are_refused(kw, match):
+    with pytest.raises(ValueError, match=match):
+        SolverSettings(**kw)
+
+
+def _case_text(repo_root, extra):
+    text = (repo_root / "cases" / "hoverfly.toml").read_text()
+    return text.replace('level = "coarse"', 'level = "smoke"\n' + extra)
+
+
+def test_case_keys_reach_the_settings(repo_root):
+    case = case_from_text(_case_text(repo_root, 'convergence = "loads"\nloads_tolerance = 3e-5\n'
+                                     'loads_window = 4\ndivergence_drop = 1e-2'), "c.toml")
+    st = SolverSettings.from_case(case)
+    assert (st.convergence, st.loads_tolerance, st.loads_window, st.divergence_drop) == (
+        "loads", 3e-5, 4, 1e-2)
+
+
+@pytest.mark.parametrize("line, match", [
+    ('convergence = "residual"', r"cfd\.convergence.*global.*span.*loads"),
+    ("loads_tolerance = 0.0", r"cfd\.loads_tolerance"),
+    ("loads_tolerance = 1.5", r"cfd\.loads_tolerance"),
+    ("loads_window = 0", r"cfd\.loads_window"),
+    ("divergence_drop = 1.0", r"cfd\.divergence_drop"),
+    ('convergence = 3', r"cfd\.convergence"),
+])
+def test_bad_case_keys_are_refused(repo_root, line, match):
+    with pytest.raises(ConfigError, match=match):
+        case_from_text(_case_text(repo_root, line), "c.toml")
+
+
+def test_span_and_loads_need_a_wall():
+    s = np.linspace(0.0, 1.0, 5)
+    nodes = np.stack(np.meshgrid(s, s, s, indexing="ij"), axis=-1)
+    periodic = {k: "periodic" for k in ("imin", "imax", "jmin", "jmax", "kmin", "kmax")}
+
+    class Still:
+        def frame(self, t):
+            z = np.zeros(3)
+            return type("F", (), dict(V=z, Omega=z, dV=z, dOmega=z))()
+
+    FlowSolver(nodes, None, Still(), 100.0, 0.1, SolverSettings(), boundaries=periodic)
+    for test in ("span", "loads"):
+        with pytest.raises(ValueError, match=f"convergence = '{test}' needs wall faces"):
+            FlowSolver(nodes, None, Still(), 100.0, 0.1, SolverSettings(convergence=test),
+                       boundaries=periodic)
