@@ -8,10 +8,10 @@ memory and numba threads), with the machine's load printed before it: a
 timing is a measurement, not a test, and means something only beside the
 load it was taken under.  ``--quick`` (the default of ``make bench``) keeps
 the whole set to a few minutes on 2 cores: the grid benchmark on all levels,
-the run throughput and the sub-iteration convergence on the levels given
-(default smoke and coarse), the kernel throughput on its two smallest box
-grids.  Without ``--quick`` each benchmark runs with its own defaults
-(minutes to an hour).
+the run throughput, the sub-iteration convergence and the cost of a
+converged beat (8 steps of it) on the levels given (default smoke and
+coarse), the kernel throughput on its two smallest box grids.  Without
+``--quick`` each benchmark runs with its own defaults (minutes to an hour).
 """
 
 from __future__ import annotations
@@ -29,12 +29,14 @@ HERE = Path(__file__).resolve().parent
 def _jobs(quick: bool, levels: str) -> list[list[str]]:
     if not quick:
         return [["bench_grid.py"], ["bench_run.py"], ["bench_solver_kernels.py"],
-                ["subiter_convergence.py", "--level", "coarse", "--quiet"]]
+                ["subiter_convergence.py", "--level", "coarse", "--quiet"],
+                ["converged_beat.py"]]
     jobs = [["bench_grid.py", "--repeat", "1"],
             ["bench_run.py", "--levels", levels, "--steps", "3"],
             ["bench_solver_kernels.py", "--sizes", "24x32x24,48x64x48", "--repeat", "2"]]
     jobs += [["subiter_convergence.py", "--level", lv, "--steps", "8", "--quiet"]
              for lv in levels.split(",")]
+    jobs.append(["converged_beat.py", "--levels", levels, "--steps", "8"])
     return jobs
 
 
