@@ -6,10 +6,11 @@ least cost: one periodic wing beat per test, every test from the same flow.
         [--ref-drop 1e-5] [--ref-max 1000] [--max-sub 400] [--drops 1e-3,1e-2]
         [--variant NAME:KEY=VALUE,KEY=VALUE ...] [--history ref] [--steps N] [--quick]
 
-Starts from a run file's checkpoint at the end of a cycle (``--start``), or
-first runs ``--spinup`` beats with the case's [cfd] settings into
-DIR/start.h5 (reused when it is there), then runs one beat per test from
-that flow:
+Starts from a run file's checkpoint at the end of a cycle (``--start``;
+or a test file NAME.npz of an earlier study: its final state, e.g. the
+reference's, whose time levels are converged), or first runs ``--spinup``
+beats with the case's [cfd] settings into DIR/start.h5 (reused when it is
+there), then runs one beat per test from that flow:
 
 * ``ref``: today's test (residual and L2 ∇·u over the whole grid) to
   ``--ref-drop`` (default 10⁻⁵, at most ``--ref-max`` sub-iterations),
@@ -26,7 +27,9 @@ in a process of its own); the table is printed from whatever files are
 complete.
 
 Printed per test: the cycle means of C_V, C_H, C_M, their differences from
-the reference, max |C_V − C_V,ref| (and C_H, C_M) over the steps, the
+the reference, max |C_V − C_V,ref| (and C_H, C_M) over the steps (and over
+the steps after the first two, where every test still carries the start
+flow's convergence error: the spin-up ran at the [cfd] defaults), the
 sub-iterations per step (mean, max), the fraction of steps that met the
 test, the wall time (summed over the sessions of a resumed test) and the
 load average it ran under.
@@ -62,16 +65,23 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: the new criterion's tests of the study (NAME: overrides)
 DEFAULT_VARIANTS = {
+    "global-1e-3-div-1e-2": "residual_drop=1e-3,divergence_drop=1e-2",
     "span-1e-3": "convergence=span,residual_drop=1e-3",
     "span-1e-2": "convergence=span,residual_drop=1e-2",
+    "span-1e-3-div-1e-2": "convergence=span,residual_drop=1e-3,divergence_drop=1e-2",
     "loads-1e-4": "convergence=loads,loads_tolerance=1e-4,residual_drop=1e-3,divergence_drop=1e-2",
     "loads-3e-5": "convergence=loads,loads_tolerance=3e-5,residual_drop=1e-3,divergence_drop=1e-2",
     "loads-1e-5": "convergence=loads,loads_tolerance=1e-5,residual_drop=1e-3,divergence_drop=1e-2",
+    "loads-3e-5-div-1e-3": "convergence=loads,loads_tolerance=3e-5,residual_drop=1e-3",
 }
 QUICK_VARIANTS = {k: DEFAULT_VARIANTS[k] for k in ("span-1e-3", "loads-1e-4", "loads-3e-5")}
 REGIONS = ("span", "ends", "sheet", "far")
 #: distance (c̄) along the i line from its first cell beyond which a cell is "far"
 FAR_DISTANCE = 2.0
+#: the first steps after the start, where every test inherits the start
+#: flow's own convergence error (a run at the [cfd] defaults) and the
+#: reference corrects it: the table also gives max|ΔC_V| without them
+SETTLE = 2
 
 
 def _value(text: str):
@@ -206,8 +216,9 @@ def run_variant(setup, start_state, name: str, settings, steps: int, path: Path,
 def summary_table(results: dict[str, dict], ref: str, spc: int) -> str:
     """The study's table (Markdown), one row per complete test."""
     head = ("| test | C̄_V | C̄_H | C̄_M | ΔC̄_V | ΔC̄_H | ΔC̄_M | max|ΔC_V| | max|ΔC_H| | "
-            "max|ΔC_M| | sub-it. mean (max) | converged | wall | load |")
-    out = [head, "|" + "---|" * 14]
+            f"max|ΔC_M| | max|ΔC_V| from step {SETTLE + 1} | sub-it. mean (max) | converged | "
+            "wall | load |")
+    out = [head, "|" + "---|" * 15]
     r0 = results.get(ref)
     for name, z in results.items():
         rows = z["rows"]
@@ -217,9 +228,10 @@ def summary_table(results: dict[str, dict], ref: str, spc: int) -> str:
             c0 = r0["rows"][:, 2:5]
             d = m - c0.mean(axis=0)
             mx = np.abs(c - c0).max(axis=0)
-            dtxt = [f"{x:+.4f}" for x in d] + [f"{x:.4f}" for x in mx]
+            late = np.abs(c[SETTLE:, 0] - c0[SETTLE:, 0]).max()
+            dtxt = [f"{x:+.4f}" for x in d] + [f"{x:.4f}" for x in mx] + [f"{late:.4f}"]
         else:
-            dtxt = [""] * 6
+            dtxt = [""] * 7
         wall = rows[:, 7].sum()
         load = z["load"]
         ltxt = f"{load.min():.1f}–{load.max():.1f}" if len(load) else ""
@@ -326,13 +338,24 @@ def main(argv: list[str] | None = None) -> int:
         if not start.exists():
             print(f"spin-up: {a.spinup} beats on {a.level} into {start}", flush=True)
             CfdRun(case, a.level, out=start, progress=None).run(cycles=a.spinup)
-    rec = read_record(start)
-    if rec.state is None or rec.level != a.level or rec.steps % rec.steps_per_cycle:
-        raise SystemExit(f"{start}: needs a checkpoint at the end of a cycle on level {a.level}")
     setup = make_setup(case, a.level)
     s = setup.solver
     base = s.settings
-    start_state = rec.state
+    if str(start).endswith(".npz"):
+        # another study's test file: its final state (e.g. the reference's,
+        # to measure from a flow whose time levels are converged)
+        with np.load(start) as z:
+            start_state = {"q": z["q"], "q_prev": z["q_prev"], "t": float(z["t"]),
+                           "step": int(z["step"])}
+        if start_state["q"].shape != s.state()["q"].shape:
+            raise SystemExit(f"{start}: a state of another grid level")
+        start_step = start_state["step"]
+    else:
+        rec = read_record(start)
+        if rec.state is None or rec.level != a.level or rec.steps % rec.steps_per_cycle:
+            raise SystemExit(f"{start}: needs a checkpoint at the end of a cycle on level "
+                             f"{a.level}")
+        start_state, start_step = rec.state, rec.steps
     steps = a.steps or setup.steps_per_cycle
 
     tests: dict[str, object] = {
@@ -351,7 +374,7 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         raise SystemExit(f"--only: no tests {sorted(unknown)}; the tests are {list(tests)}")
     hist = set(filter(None, a.history.split(",")))
-    print(f"level {a.level} cells {s.shape} steps {steps} from {start} (step {rec.steps}); "
+    print(f"level {a.level} cells {s.shape} steps {steps} from {start} (step {start_step}); "
           f"numba threads {s.threads} of {numba.get_num_threads()}; load average "
           f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}", flush=True)
     results = {}
@@ -368,7 +391,7 @@ def main(argv: list[str] | None = None) -> int:
                                     a.checkpoint_every, name in hist, say)
     results = {k: v for k, v in results.items() if len(v["rows"]) >= steps}
     print()
-    print(f"level {a.level}, {steps} steps from step {rec.steps} of {start}; at most "
+    print(f"level {a.level}, {steps} steps from step {start_step} of {start}; at most "
           f"{a.max_sub} sub-iterations (ref: drop {a.ref_drop:g}, at most {a.ref_max}); "
           f"numba threads {s.threads}; load average now "
           f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}")

@@ -224,3 +224,14 @@ def test_span_and_loads_need_a_wall():
         with pytest.raises(ValueError, match=f"convergence = '{test}' needs wall faces"):
             FlowSolver(nodes, None, Still(), 100.0, 0.1, SolverSettings(convergence=test),
                        boundaries=periodic)
+
+
+def test_divergence_drop_sets_the_div_u_factor_apart(smoke):
+    setup, state = smoke
+    st = SolverSettings(residual_drop=1e-3, divergence_drop=1e-2, max_subiterations=200)
+    slow_div = lambda m: 0.95**m  # noqa: E731
+    info = scripted_step(setup, state, st, res=FAST, span=FAST, div=slow_div)
+    assert (info.n_sub, info.converged) == (first(0.95, 1e-2), True)
+    info = scripted_step(setup, state, dataclasses.replace(st, divergence_drop=0.0),
+                         res=FAST, span=FAST, div=slow_div)
+    assert info.n_sub == first(0.95, 1e-3)

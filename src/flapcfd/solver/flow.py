@@ -436,6 +436,7 @@ class FlowSolver:
         #: of the iterate and :meth:`iterate_loads` its loads; diagnostics)
         self.sub_monitor: Callable[[FlowSolver], None] | None = None
         self._span_weight: Array | None = None  # made on first use ("span" test)
+        self._span_vol = 0.0
         self._span_partial = np.zeros(ni)
         self._check_convergence_test()
 
@@ -581,6 +582,7 @@ class FlowSolver:
             else:
                 w[...] = 1.0
             self._span_weight = w
+            self._span_vol = float((w * self._vol).sum())
         return self._span_weight
 
     def span_residual(self) -> float:
@@ -590,8 +592,6 @@ class FlowSolver:
         w = self.span_weight()
         kn.weighted_residual_norm(self._res, self._vol, w, self.settings.beta,
                                   self._span_partial)
-        if getattr(self, "_span_vol", None) is None:
-            self._span_vol = float((w * self._vol).sum())
         return math.sqrt(self._span_partial.sum() / self._span_vol)
 
     def iterate_loads(self) -> Array:
