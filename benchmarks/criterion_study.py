@@ -61,6 +61,9 @@ from flapcfd.case import load_case
 from flapcfd.io.runfile import read_record
 from flapcfd.solver.run import CfdRun, make_setup
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling benchmark scripts
+from subiter_convergence import setting_value  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 
 #: the new criterion's tests of the study (NAME: overrides)
@@ -84,24 +87,12 @@ FAR_DISTANCE = 2.0
 SETTLE = 2
 
 
-def _value(text: str):
-    low = text.lower()
-    if low in ("true", "false"):
-        return low == "true"
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return text
-
-
 def parse_overrides(text: str) -> dict:
     """``"key=value,key=value"`` as SolverSettings overrides."""
     out = {}
     for kv in filter(None, text.split(",")):
         key, _, val = kv.partition("=")
-        out[key.strip()] = _value(val.strip())
+        out[key.strip()] = setting_value(val.strip())
     return out
 
 

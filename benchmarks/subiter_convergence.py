@@ -32,7 +32,8 @@ from flapcfd.io.runfile import read_record
 from flapcfd.solver.run import make_setup
 
 
-def _value(text: str):
+def setting_value(text: str):
+    """A command-line setting as bool, int, float or str."""
     low = text.lower()
     if low in ("true", "false"):
         return low == "true"
@@ -105,7 +106,7 @@ def main() -> None:
             raise SystemExit(f"{a.restart}: no checkpoint on level {a.level}")
         s.load_state(rec.state)
     over = dict(kv.split("=", 1) for kv in a.set)
-    base = dataclasses.replace(s.settings, **{k: _value(v) for k, v in over.items()})
+    base = dataclasses.replace(s.settings, **{k: setting_value(v) for k, v in over.items()})
     if a.skip:
         s.settings = base
         for _ in range(a.skip):
@@ -114,7 +115,7 @@ def main() -> None:
     variants = [("base", base)]
     for v in a.variant:
         kv = dict(x.split("=", 1) for x in v.split(","))
-        variants.append((v, dataclasses.replace(base, **{k: _value(x) for k, x in kv.items()})))
+        variants.append((v, dataclasses.replace(base, **{k: setting_value(x) for k, x in kv.items()})))
     n = a.steps or setup.steps_per_cycle
     print(f"level {a.level} cells {s.shape} dt {s.dt:.4g} from step {s.step_count} "
           f"settings {base}")
