@@ -32,8 +32,9 @@ from flapcfd.config import ConfigError
 #: for the plan `derivs run --aero cfd` prints before it starts.
 _SECONDS_PER_CYCLE = {"smoke": 2.0, "coarse": 90.0, "medium": 600.0, "fine": 2000.0,
                       "paper": 4000.0}
-#: Cycles one evaluation typically runs (periodic after 3-8).
-_CYCLES_PER_EVALUATION = 5
+#: Cycles one evaluation typically runs: 7.4 on average in the smoke 3-point
+#: pipeline whose series runs end on their settled response (2-15 cycles).
+_CYCLES_PER_EVALUATION = 8
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:

@@ -186,7 +186,8 @@ CASE_SCHEMA: dict[str, Table] = {
                 "int", "physical time steps per wing beat; 0 takes the level's value", default=0,
                 lo=0, hi=100000,
             ),
-            "max_cycles": F("int", "stop after this many cycles", default=8, lo=1, hi=10000),
+            "max_cycles": F("int", "stop after this many cycles even if not periodic (or, for a "
+                            "series run, not settled)", default=30, lo=1, hi=10000),
             "min_cycles": F("int", "run at least this many cycles", default=2, lo=1, hi=10000),
             "periodic_tolerance": F(
                 "float", "periodic when successive cycle means of X+, Z+, M+ differ by less",
