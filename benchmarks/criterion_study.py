@@ -16,7 +16,9 @@ there), then runs one beat per test from that flow:
   ``--ref-drop`` (default 10⁻⁵, at most ``--ref-max`` sub-iterations),
 * ``global-<drop>``: today's test to each of ``--drops``,
 * the tests of the new criterion (``SolverSettings.convergence = "span"``
-  or ``"loads"``), the built-in list or ``--variant``,
+  or ``"loads"``; names ending ``-divspan``: with ``divergence_region =
+  "span"``, the L2 ∇·u over the span cells only), the built-in list or
+  ``--variant``,
 
 all with at most ``--max-sub`` sub-iterations per step (the reference
 ``--ref-max``).  Each test's per-step rows go to DIR/NAME.npz, with the
@@ -76,8 +78,14 @@ DEFAULT_VARIANTS = {
     "loads-3e-5": "convergence=loads,loads_tolerance=3e-5,residual_drop=1e-3,divergence_drop=1e-2",
     "loads-1e-5": "convergence=loads,loads_tolerance=1e-5,residual_drop=1e-3,divergence_drop=1e-2",
     "loads-3e-5-div-1e-3": "convergence=loads,loads_tolerance=3e-5,residual_drop=1e-3",
+    # ∇·u over the span cells only (divergence_region = "span")
+    "span-1e-3-divspan": "convergence=span,residual_drop=1e-3,divergence_region=span",
+    "global-1e-3-divspan": "residual_drop=1e-3,divergence_region=span",
+    "loads-3e-5-divspan": "convergence=loads,loads_tolerance=3e-5,residual_drop=1e-3,"
+                          "divergence_region=span",
 }
-QUICK_VARIANTS = {k: DEFAULT_VARIANTS[k] for k in ("span-1e-3", "loads-1e-4", "loads-3e-5")}
+QUICK_VARIANTS = {k: DEFAULT_VARIANTS[k] for k in ("span-1e-3", "loads-1e-4", "loads-3e-5",
+                                                   "span-1e-3-divspan", "loads-3e-5-divspan")}
 REGIONS = ("span", "ends", "sheet", "far")
 #: distance (c̄) along the i line from its first cell beyond which a cell is "far"
 FAR_DISTANCE = 2.0
@@ -190,10 +198,12 @@ def run_variant(setup, start_state, name: str, settings, steps: int, path: Path,
             if rec is not None:
                 hist.extend(rec.rows)
                 hstep.extend([len(rows) - 1] * len(rec.rows))
+            dspan = (f" span div {info.div_span / info.div_span_0:.1e}"
+                     if np.isfinite(info.div_span) else "")
             say(f"{name} step {len(rows):3d}/{steps} n_sub {info.n_sub:4d} conv "
                 f"{int(info.converged)} res {info.res / info.res0:.1e} div "
-                f"{info.div_l2 / info.div_l2_0:.1e} CV {cv:+.4f} CH {ch:+.4f} CM {cm:+.4f} "
-                f"{wall:.2f} s")
+                f"{info.div_l2 / info.div_l2_0:.1e}{dspan} CV {cv:+.4f} CH {ch:+.4f} "
+                f"CM {cm:+.4f} {wall:.2f} s")
             if len(rows) % every == 0 or len(rows) == steps:
                 save()
     finally:

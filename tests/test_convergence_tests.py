@@ -1,5 +1,6 @@
 """The sub-iteration convergence tests of the flow solver
-(``SolverSettings.convergence``: "global", "span", "loads"; docs/solver.md,
+(``SolverSettings.convergence``: "global", "span", "loads", and where their
+∇·u is measured, ``divergence_region``: "global", "span"; docs/solver.md,
 "A convergence test for the loads") on the smoke grid of the hoverfly.
 
 The stopping logic is tested with scripted norms (the solver's residual,
@@ -15,7 +16,9 @@ import pytest
 
 from flapcfd.case import case_from_text
 from flapcfd.config import ConfigError
-from flapcfd.solver.flow import CONVERGENCE_TESTS, FlowSolver, SolverSettings
+from flapcfd.solver.flow import (
+    CONVERGENCE_TESTS, DIVERGENCE_REGIONS, FlowSolver, SolverSettings,
+)
 from flapcfd.solver.run import make_setup
 
 
@@ -36,11 +39,12 @@ def smoke(hoverfly_case):
     return setup, setup.solver.state()
 
 
-def scripted_step(setup, state, settings, res, span, div, loads=None):
+def scripted_step(setup, state, settings, res, span, div, loads=None, span_div=None):
     """One step of the smoke solver from ``state`` with its norms replaced
     by functions of the sub-iteration count m (the sweeps done): ``res(m)``,
-    ``span(m)``, ``div(m)`` (L2 and max ∇·u), ``loads(m)`` (6,); the sweep
-    does nothing.  The patches are undone after the step."""
+    ``span(m)``, ``div(m)`` (L2 and max ∇·u), ``loads(m)`` (6,),
+    ``span_div(m)`` (the span cells' L2 ∇·u); the sweep does nothing.  The
+    patches are undone after the step."""
     s = setup.solver
     count = [0]
     patches = {
@@ -50,6 +54,8 @@ def scripted_step(setup, state, settings, res, span, div, loads=None):
     }
     if loads is not None:
         patches["iterate_loads"] = lambda: np.asarray(loads(count[0]), dtype=float)
+    if span_div is not None:
+        patches["span_divergence"] = lambda: span_div(count[0])
     s.load_state(state)
     s.settings = settings
     vars(s).update(patches)
@@ -235,3 +241,129 @@ def test_divergence_drop_sets_the_div_u_factor_apart(smoke):
     info = scripted_step(setup, state, dataclasses.replace(st, divergence_drop=0.0),
                          res=FAST, span=FAST, div=slow_div)
     assert info.n_sub == first(0.95, 1e-3)
+
+
+# ---------------------------------------------------------------- divergence_region
+
+
+def test_span_divergence_region_ignores_the_cut_cells_div_u(smoke):
+    """The ∇·u of the whole grid does not drop (it sits in the cut cells
+    beyond the span), the span's does: with divergence_region = "span" every
+    test stops on its residual (or loads), with "global" none stops."""
+    setup, state = smoke
+    base = SolverSettings(residual_drop=1e-3, max_subiterations=120)
+    for test in CONVERGENCE_TESTS:
+        st = dataclasses.replace(base, convergence=test)
+        g = scripted_step(setup, state, st, res=FAST, span=FAST, div=FLAT, span_div=FAST,
+                          loads=lambda m: [1.0 + (m % 2), 0, 0, 1.0 + (m % 2), 0, 0])
+        sp = scripted_step(setup, state, dataclasses.replace(st, divergence_region="span"),
+                           res=FAST, span=FAST, div=FLAT, span_div=FAST,
+                           loads=lambda m: [1.0 + (m % 2), 0, 0, 1.0 + (m % 2), 0, 0])
+        assert (g.n_sub, g.converged) == (120, False), test
+        assert (sp.n_sub, sp.converged) == (first(0.7, 1e-3), True), test
+        assert sp.div_span == pytest.approx(0.7**sp.n_sub) and sp.div_span_0 == 1.0
+        assert np.isnan(g.div_span) and np.isnan(g.div_span_0)
+
+
+def test_span_divergence_region_still_needs_the_span_div_u_drop(smoke):
+    """The whole grid's ∇·u dropped, the span's not: no test stops."""
+    setup, state = smoke
+    for test in CONVERGENCE_TESTS:
+        st = SolverSettings(convergence=test, divergence_region="span", residual_drop=1e-3,
+                            max_subiterations=40)
+        info = scripted_step(setup, state, st, res=FAST, span=FAST, div=FAST, span_div=FLAT,
+                             loads=CONST_LOADS)
+        assert (info.n_sub, info.converged) == (40, False), test
+
+
+def test_span_divergence_region_with_the_loads_test_and_its_own_drop(smoke):
+    """Loads calm from the start, residual slow, global ∇·u flat: the loads
+    test with the span ∇·u at divergence_drop 1e-2 stops when the span ∇·u
+    has dropped 1e-2; with the span ∇·u at once converged, after the
+    window; and the span ∇·u's drop is divergence_drop, not residual_drop."""
+    setup, state = smoke
+    st = SolverSettings(convergence="loads", divergence_region="span", residual_drop=1e-3,
+                        divergence_drop=1e-2, loads_tolerance=1e-4, loads_window=3,
+                        max_subiterations=200)
+    info = scripted_step(setup, state, st, res=SLOW, span=SLOW, div=FLAT, span_div=FAST,
+                         loads=CONST_LOADS)
+    assert (info.n_sub, info.converged) == (first(0.7, 1e-2), True)
+    info = scripted_step(setup, state, st, res=SLOW, span=SLOW, div=FLAT,
+                         span_div=lambda m: 0.0 if m else 1.0, loads=CONST_LOADS)
+    assert (info.n_sub, info.converged) == (3, True)
+    slow_div = lambda m: 0.95**m  # noqa: E731
+    info = scripted_step(setup, state, dataclasses.replace(st, convergence="global"),
+                         res=FAST, span=FAST, div=FLAT, span_div=slow_div)
+    assert (info.n_sub, info.converged) == (first(0.95, 1e-2), True)
+
+
+def test_span_norms_from_the_residual_pass(smoke):
+    """The span norms add_sources accumulates in the residual's pass are
+    those of the separate pass (weighted_residual_norm) bit for bit and
+    those of numpy; the default settings do not compute them; a real step
+    with divergence_region = "span" stops with the span ∇·u dropped."""
+    setup, state = smoke
+    s = setup.solver
+    s.load_state(state)
+    s.settings = SolverSettings()
+    s._set_frame(s.t + s.dt)
+    s._qn[...] = state["q"]
+    s._qnm1[...] = state["q_prev"]
+    s.residual()
+    assert not s._span_fresh
+    pass_res, pass_div = s.span_residual(), s.span_divergence()
+    s.settings = SolverSettings(divergence_region="span")
+    s.residual()
+    assert s._span_fresh
+    assert (s.span_residual(), s.span_divergence()) == (pass_res, pass_div)
+    w = s.span_weight()
+    vol = s.metrics.vol
+    dv = s._res[..., 0] / vol / s.settings.beta
+    ref = np.sqrt((w * vol * dv**2).sum() / (w * vol).sum())
+    assert pass_div == pytest.approx(ref, rel=1e-12)
+    _, _, dl = s.residual()
+    assert pass_div != dl and 0 < pass_div
+
+    s.load_state(state)
+    s.settings = SolverSettings(residual_drop=1e-3, max_subiterations=300,
+                                divergence_region="span")
+    info = s.step()
+    assert info.converged and info.n_sub < 300
+    assert info.div_span <= 1e-3 * info.div_span_0
+    assert info.res <= 1e-3 * info.res0
+
+
+def test_divergence_region_default_and_bad_values(hoverfly_case):
+    assert SolverSettings.from_case(hoverfly_case).divergence_region == "global"
+    assert DIVERGENCE_REGIONS == ("global", "span")
+    with pytest.raises(ValueError, match=r"divergence_region must be one of \('global', "
+                       r"'span'\), got 'tip'"):
+        SolverSettings(divergence_region="tip")
+    with pytest.raises(ValueError, match="divergence_region = 'span' needs divergence_norm "
+                       "= 'l2', got 'max'"):
+        SolverSettings(divergence_region="span", divergence_norm="max")
+
+
+def test_divergence_region_case_key(repo_root):
+    case = case_from_text(_case_text(repo_root, 'divergence_region = "span"\n'
+                                     'convergence = "loads"'), "c.toml")
+    st = SolverSettings.from_case(case)
+    assert (st.divergence_region, st.convergence) == ("span", "loads")
+    for line in ('divergence_region = "tip"', "divergence_region = 1"):
+        with pytest.raises(ConfigError, match=r"cfd\.divergence_region"):
+            case_from_text(_case_text(repo_root, line), "c.toml")
+
+
+def test_span_divergence_region_needs_a_wall():
+    s = np.linspace(0.0, 1.0, 5)
+    nodes = np.stack(np.meshgrid(s, s, s, indexing="ij"), axis=-1)
+    periodic = {k: "periodic" for k in ("imin", "imax", "jmin", "jmax", "kmin", "kmax")}
+
+    class Still:
+        def frame(self, t):
+            z = np.zeros(3)
+            return type("F", (), dict(V=z, Omega=z, dV=z, dOmega=z))()
+
+    with pytest.raises(ValueError, match="divergence_region = 'span' needs wall faces"):
+        FlowSolver(nodes, None, Still(), 100.0, 0.1, SolverSettings(divergence_region="span"),
+                   boundaries=periodic)

@@ -215,6 +215,13 @@ CASE_SCHEMA: dict[str, Table] = {
                 "float", "drop of the L2 norm of div u a step needs; 0: residual_drop",
                 default=0.0, lo=0, hi=1, hi_open=True,
             ),
+            "divergence_region": F(
+                "str", "where that div u is measured: 'global': the whole grid; 'span': the "
+                "wing's span sections only (the cells of convergence = 'span'), so that the "
+                "collapsed cut cells beyond root and tip do not decide the stop; with every "
+                "convergence test (docs/solver.md)",
+                default="global", choices=("global", "span"),
+            ),
             "loads_tolerance": F(
                 "float", "convergence = 'loads': largest change of the wall force and moment "
                 "per sub-iteration, relative to their magnitude",

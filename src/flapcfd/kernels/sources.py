@@ -23,7 +23,8 @@ from .flux import PAD
 
 @kernel(parallel=True)
 def add_sources(q, qn, qnm1, vol, src, has_src, Om, rdt, lam_i, lam_j, lam_k, cfl_inv, beta,
-                res, diag, sq_partial, div_partial, divsq_partial):
+                res, diag, sq_partial, div_partial, divsq_partial, weight, has_weight,
+                wsq_partial, wdivsq_partial):
     """Add the cell sources to ``res`` (in place) and fill the LU-SGS
     diagonal ``diag`` (…, 2: continuity, momentum).
 
@@ -43,6 +44,14 @@ def add_sources(q, qn, qnm1, vol, src, has_src, Om, rdt, lam_i, lam_j, lam_k, cf
     divsq_partial : (ni,) per-slab sums of vol (R*_p/(β vol))²: the squared
         L2 norm of ∇·u.  Per-slab partial reductions keep the results
         independent of the thread count.
+    weight : (ni, nj, nk) cell weight, read only if ``has_weight``
+        (otherwise any array, e.g. (1, 1, 1)).
+    wsq_partial, wdivsq_partial : (ni,) if ``has_weight``: the per-slab
+        sums of ``sq_partial`` and ``divsq_partial`` with every cell
+        weighted by ``weight`` — the norms restricted to part of the grid
+        (the span cells of ``convergence = "span"`` and
+        ``divergence_region = "span"``) in the same pass, the same values
+        as :func:`weighted_residual_norm`; untouched otherwise.
     """
     ni, nj, nk = vol.shape
     ox, oy, oz = Om[0], Om[1], Om[2]
@@ -51,6 +60,8 @@ def add_sources(q, qn, qnm1, vol, src, has_src, Om, rdt, lam_i, lam_j, lam_k, cf
         acc = 0.0
         dacc = 0.0
         dmax = 0.0
+        wacc = 0.0
+        wdacc = 0.0
         for j in range(nj):
             J = j + PAD
             for k in range(nk):
@@ -85,22 +96,35 @@ def add_sources(q, qn, qnm1, vol, src, has_src, Om, rdt, lam_i, lam_j, lam_k, cf
                 acc += (dv * dv + (r1 * rv) ** 2 + (r2 * rv) ** 2 + (r3 * rv) ** 2) * v
                 dacc += dv * dv * v
                 dmax = max(dmax, abs(dv))
+                if has_weight:
+                    w = weight[i, j, k]
+                    if w != 0.0:
+                        wacc += w * (dv * dv + (r1 * rv) ** 2 + (r2 * rv) ** 2
+                                     + (r3 * rv) ** 2) * v
+                        wdacc += w * (dv * dv) * v
         sq_partial[i] = acc
         div_partial[i] = dmax
         divsq_partial[i] = dacc
+        if has_weight:
+            wsq_partial[i] = wacc
+            wdivsq_partial[i] = wdacc
 
 
 @kernel(parallel=True)
-def weighted_residual_norm(res, vol, weight, beta, sq_partial):
+def weighted_residual_norm(res, vol, weight, beta, sq_partial, divsq_partial):
     """Per-slab sums of weight·vol·|r|² with r = R*/vol (continuity row over
     β), for a cell weight (ni, nj, nk): the squared residual norm of
     :func:`add_sources` restricted to, or weighted over, part of the grid
-    (the convergence test ``convergence = "span"``).  Reads ``res`` only;
-    the per-slab partial sums keep the result independent of the thread
-    count."""
+    (the convergence test ``convergence = "span"``), and in
+    ``divsq_partial`` those of weight·vol·(∇·u)², ∇·u = R*_p/(β vol) (the
+    squared L2 ∇·u so restricted, ``divergence_region = "span"``).  Reads
+    ``res`` only (a separate pass; inside a step :func:`add_sources` gives
+    the same sums); the per-slab partial sums keep the result independent
+    of the thread count."""
     ni, nj, nk = vol.shape
     for i in prange(ni):
         acc = 0.0
+        dacc = 0.0
         for j in range(nj):
             for k in range(nk):
                 w = weight[i, j, k]
@@ -110,4 +134,6 @@ def weighted_residual_norm(res, vol, weight, beta, sq_partial):
                 dv = res[i, j, k, 0] * rv / beta
                 acc += w * (dv * dv + (res[i, j, k, 1] * rv) ** 2 + (res[i, j, k, 2] * rv) ** 2
                             + (res[i, j, k, 3] * rv) ** 2) * vol[i, j, k]
+                dacc += w * (dv * dv) * vol[i, j, k]
         sq_partial[i] = acc
+        divsq_partial[i] = dacc

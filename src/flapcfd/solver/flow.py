@@ -37,7 +37,7 @@ from flapcfd.wing.kinematics import Motion
 
 __all__ = [
     "SolverSettings", "StepInfo", "FlowSolver", "SolverDivergence", "SIDES", "OH_BOUNDARIES",
-    "RELAXATIONS", "CONVERGENCE_TESTS",
+    "RELAXATIONS", "CONVERGENCE_TESTS", "DIVERGENCE_REGIONS",
 ]
 
 Array = npt.NDArray[np.float64]
@@ -68,6 +68,10 @@ KBLOCKS = 2
 #: residual over the whole grid, the residual over the wing's span sections
 #: only, or the change of the wall loads; each together with the L2 ∇·u drop
 CONVERGENCE_TESTS = ("global", "span", "loads")
+#: where the L2 ∇·u of every convergence test is measured
+#: (``SolverSettings.divergence_region``): the whole grid, or the wing's span
+#: sections only (the cells of the ``"span"`` test)
+DIVERGENCE_REGIONS = ("global", "span")
 
 
 class SolverDivergence(RuntimeError):
@@ -111,6 +115,17 @@ class SolverSettings:
     divergence_drop : float
         The drop of ∇·u (norm ``divergence_norm``) the step needs, in every
         test; 0 (the default): ``residual_drop``.
+    divergence_region : str
+        Where that ∇·u is measured, one of :data:`DIVERGENCE_REGIONS`:
+        ``"global"`` (the default): over the whole grid; ``"span"``: over
+        the cells of the ``"span"`` test only (k_wall[0] <= k < k_wall[1],
+        every i and j), (Σ_span vol (∇·u)² / Σ_span vol)^½, so that the
+        collapsed cut cells beyond root and tip, which hold most of the
+        L2 ∇·u on coarse, do not decide the stop (docs/solver.md,
+        "A span-restricted ∇·u").  Combines with every ``convergence``
+        test (with ``"loads"`` also in its global fallback); needs
+        ``divergence_norm = "l2"`` and wall faces.  Computed in the
+        residual's own pass (:func:`flapcfd.kernels.add_sources`).
     loads_tolerance : float
         With ``convergence = "loads"``: the largest relative change of the
         wall force and moment per sub-iteration.
@@ -189,6 +204,7 @@ class SolverSettings:
     divergence_norm: str = "l2"
     convergence: str = "global"
     divergence_drop: float = 0.0
+    divergence_region: str = "global"
     loads_tolerance: float = 1e-4
     loads_window: int = 3
     cfl: float = 1e3
@@ -221,6 +237,12 @@ class SolverSettings:
         if not 0 <= self.divergence_drop < 1:
             raise ValueError(f"divergence_drop must lie in (0, 1), or be 0 for residual_drop, "
                              f"got {self.divergence_drop}")
+        if self.divergence_region not in DIVERGENCE_REGIONS:
+            raise ValueError(f"divergence_region must be one of {DIVERGENCE_REGIONS}, got "
+                             f"{self.divergence_region!r}")
+        if self.divergence_region == "span" and self.divergence_norm != "l2":
+            raise ValueError("divergence_region = 'span' needs divergence_norm = 'l2', got "
+                             f"{self.divergence_norm!r}")
         if not 0 < self.loads_tolerance < 1:
             raise ValueError(f"loads_tolerance must lie in (0, 1), got {self.loads_tolerance}")
         if self.loads_window < 1:
@@ -262,7 +284,7 @@ class SolverSettings:
 
 #: The settings a case file's ``[cfd]`` table holds (docs/case-files.md).
 CASE_KEYS = ("beta", "max_subiterations", "residual_drop", "convergence", "divergence_drop",
-             "loads_tolerance", "loads_window")
+             "divergence_region", "loads_tolerance", "loads_window")
 
 
 def _loads_within(loads: Array, before: Array, tol: float) -> bool:
@@ -281,8 +303,9 @@ class StepInfo:
     ``res0``/``res`` and ``div0``/``div`` are the residual norm and max|∇·u|
     at the first and at the last sub-iteration, ``div_l2_0``/``div_l2`` the
     volume-weighted L2 norm of ∇·u; ``n_sub`` the number of LU-SGS updates
-    done; ``converged`` whether the residual and ∇·u (in the settings'
-    ``divergence_norm``) dropped by ``residual_drop``.
+    done; ``converged`` whether the step met the settings' convergence test.
+    ``div_span_0``/``div_span``: the L2 ∇·u over the span cells, with
+    ``divergence_region = "span"`` (else NaN).
     """
 
     t: float
@@ -295,6 +318,8 @@ class StepInfo:
     converged: bool
     div_l2_0: float = math.nan
     div_l2: float = math.nan
+    div_span_0: float = math.nan
+    div_span: float = math.nan
 
 
 @dataclass
@@ -438,6 +463,13 @@ class FlowSolver:
         self._span_weight: Array | None = None  # made on first use ("span" test)
         self._span_vol = 0.0
         self._span_partial = np.zeros(ni)
+        self._span_divsq_partial = np.zeros(ni)
+        #: the span norms' per-slab sums of the last residual() (filled by
+        #: add_sources when the settings' test needs them, _span_fresh then)
+        self._wsq_partial = np.zeros(ni)
+        self._wdivsq_partial = np.zeros(ni)
+        self._span_fresh = False
+        self._no_weight = np.zeros((1, 1, 1))
         self._check_convergence_test()
 
     # ------------------------------------------------------------------ set-up
@@ -568,6 +600,16 @@ class FlowSolver:
         if test in ("span", "loads") and not any(s.has_wall for s in self._sides):
             raise ValueError(f"convergence = {test!r} needs wall faces (the wing), and this "
                              "grid's boundaries have none; use 'global'")
+        if self.settings.divergence_region == "span" and not any(s.has_wall
+                                                                  for s in self._sides):
+            raise ValueError("divergence_region = 'span' needs wall faces (the wing), and "
+                             "this grid's boundaries have none; use 'global'")
+
+    def _needs_span_norms(self) -> bool:
+        """Whether the settings' test uses the span norms (then
+        :meth:`residual` computes them in its pass)."""
+        st = self.settings
+        return st.convergence == "span" or st.divergence_region == "span"
 
     def span_weight(self) -> Array:
         """The cell weight of the ``"span"`` convergence test (ni, nj, nk):
@@ -588,11 +630,28 @@ class FlowSolver:
     def span_residual(self) -> float:
         """The residual norm of the work array (R* of the last
         :meth:`residual`) over the span cells (:meth:`span_weight`):
-        (Σ_span vol |r|² / Σ_span vol)^½, r = R*/vol, continuity row over β."""
-        w = self.span_weight()
-        kn.weighted_residual_norm(self._res, self._vol, w, self.settings.beta,
-                                  self._span_partial)
+        (Σ_span vol |r|² / Σ_span vol)^½, r = R*/vol, continuity row over β.
+        From the residual's own pass when that computed it (the settings'
+        test uses it), else by a pass over the work array."""
+        if self._span_fresh:
+            return math.sqrt(self._wsq_partial.sum() / self._span_vol)
+        self._span_pass()
         return math.sqrt(self._span_partial.sum() / self._span_vol)
+
+    def span_divergence(self) -> float:
+        """The L2 ∇·u of the work array over the span cells,
+        (Σ_span vol (∇·u)² / Σ_span vol)^½, ∇·u = R*_p/(β vol) (the norm of
+        ``divergence_region = "span"``); as :meth:`span_residual`, from the
+        residual's pass when that computed it."""
+        if self._span_fresh:
+            return math.sqrt(self._wdivsq_partial.sum() / self._span_vol)
+        self._span_pass()
+        return math.sqrt(self._span_divsq_partial.sum() / self._span_vol)
+
+    def _span_pass(self) -> None:
+        """Both span norms' per-slab sums of the work array, by a pass."""
+        kn.weighted_residual_norm(self._res, self._vol, self.span_weight(), self.settings.beta,
+                                  self._span_partial, self._span_divsq_partial)
 
     def iterate_loads(self) -> Array:
         """Force and moment (6,) on the wall faces of the current iterate,
@@ -731,9 +790,13 @@ class FlowSolver:
         kn.add_i_fluxes(q, g, xcg, Si, Wi, self._res, li, st.beta, self.nu, st.omega, muscl,
                         c[0], c[1])
         rdt = 0.0 if self.steady else 1.0 / self.dt
+        span = self._needs_span_norms()
+        w = self.span_weight() if span else self._no_weight
         kn.add_sources(q, self._qn, self._qnm1, self._vol, self._src, self._source is not None,
                        self._Om, rdt, li, lj, lk, 1.0 / st.cfl, st.beta, self._res, self._diag,
-                       self._sq_partial, self._div_partial, self._divsq_partial)
+                       self._sq_partial, self._div_partial, self._divsq_partial, w, span,
+                       self._wsq_partial, self._wdivsq_partial)
+        self._span_fresh = span
         return (math.sqrt(self._sq_partial.sum() / self._vol_total),
                 float(self._div_partial.max()),
                 math.sqrt(self._divsq_partial.sum() / self._vol_total))
@@ -932,9 +995,11 @@ class FlowSolver:
         self._qnm1[...] = self._qprev
         self._qn[...] = self._q[P:-P, P:-P, P:-P]
         res0 = div0 = res = div = dl0 = dl = rs0 = 0.0
+        ds0 = ds = math.nan
         n_sub = 0
         converged = False
         use_l2 = st.divergence_norm == "l2"
+        div_span = st.divergence_region == "span"
         test = st.convergence
         drop, ddrop = st.residual_drop, st.div_drop
         loads_prev: Array | None = None
@@ -947,9 +1012,14 @@ class FlowSolver:
                     self.sub_history.append((res, dl))
                 if self.sub_monitor is not None:
                     self.sub_monitor(self)
+                if div_span:
+                    ds = self.span_divergence()
                 if m == 0:
-                    res0, div0, dl0 = res, div, dl
-                d, d0 = (dl, dl0) if use_l2 else (div, div0)
+                    res0, div0, dl0, ds0 = res, div, dl, ds
+                if div_span:
+                    d, d0 = ds, ds0
+                else:
+                    d, d0 = (dl, dl0) if use_l2 else (div, div0)
                 div_ok = d <= ddrop * d0 or d == 0.0
                 converged = (res <= drop * res0 or res == 0.0) and div_ok
                 if test == "span":
@@ -977,7 +1047,7 @@ class FlowSolver:
         self.check_finite()
         return StepInfo(t=self.t, step=self.step_count, n_sub=n_sub, res0=res0, res=res,
                         div0=div0, div=div, converged=bool(converged), div_l2_0=dl0,
-                        div_l2=dl)
+                        div_l2=dl, div_span_0=ds0, div_span=ds)
 
     def loads(self) -> tuple[Array, Array]:
         """Force and moment about the wing-frame origin (the hinge) that the
