@@ -399,7 +399,7 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(summary_table(results, "ref", setup.steps_per_cycle))
     for name in hist:
-        if name in results:
+        if name in results and len(results[name]["hist"]):  # not a test read back without one
             print()
             print(history_report(results[name], name))
     return 0
