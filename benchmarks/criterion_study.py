@@ -83,6 +83,11 @@ DEFAULT_VARIANTS = {
     "global-1e-3-divspan": "residual_drop=1e-3,divergence_region=span",
     "loads-3e-5-divspan": "convergence=loads,loads_tolerance=3e-5,residual_drop=1e-3,"
                           "divergence_region=span",
+    "global-1e-3-divspan-3e-3": "residual_drop=1e-3,divergence_drop=3e-3,divergence_region=span",
+    "loads-3e-5-divspan-3e-3": "convergence=loads,loads_tolerance=3e-5,residual_drop=1e-3,"
+                               "divergence_drop=3e-3,divergence_region=span",
+    "loads-3e-5-divspan-1e-2": "convergence=loads,loads_tolerance=3e-5,residual_drop=1e-3,"
+                               "divergence_drop=1e-2,divergence_region=span",
 }
 QUICK_VARIANTS = {k: DEFAULT_VARIANTS[k] for k in ("span-1e-3", "loads-1e-4", "loads-3e-5",
                                                    "span-1e-3-divspan", "loads-3e-5-divspan")}
