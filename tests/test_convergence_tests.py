@@ -215,7 +215,7 @@ def test_bad_case_keys_are_refused(repo_root, line, match):
         case_from_text(_case_text(repo_root, line), "c.toml")
 
 
-def test_span_and_loads_need_a_wall():
+def test_span_loads_and_span_divergence_need_a_wall():
     s = np.linspace(0.0, 1.0, 5)
     nodes = np.stack(np.meshgrid(s, s, s, indexing="ij"), axis=-1)
     periodic = {k: "periodic" for k in ("imin", "imax", "jmin", "jmax", "kmin", "kmax")}
@@ -226,9 +226,10 @@ def test_span_and_loads_need_a_wall():
             return type("F", (), dict(V=z, Omega=z, dV=z, dOmega=z))()
 
     FlowSolver(nodes, None, Still(), 100.0, 0.1, SolverSettings(), boundaries=periodic)
-    for test in ("span", "loads"):
-        with pytest.raises(ValueError, match=f"convergence = '{test}' needs wall faces"):
-            FlowSolver(nodes, None, Still(), 100.0, 0.1, SolverSettings(convergence=test),
+    for key, value in (("convergence", "span"), ("convergence", "loads"),
+                       ("divergence_region", "span")):
+        with pytest.raises(ValueError, match=f"{key} = '{value}' needs wall faces"):
+            FlowSolver(nodes, None, Still(), 100.0, 0.1, SolverSettings(**{key: value}),
                        boundaries=periodic)
 
 
@@ -352,18 +353,3 @@ def test_divergence_region_case_key(repo_root):
     for line in ('divergence_region = "tip"', "divergence_region = 1"):
         with pytest.raises(ConfigError, match=r"cfd\.divergence_region"):
             case_from_text(_case_text(repo_root, line), "c.toml")
-
-
-def test_span_divergence_region_needs_a_wall():
-    s = np.linspace(0.0, 1.0, 5)
-    nodes = np.stack(np.meshgrid(s, s, s, indexing="ij"), axis=-1)
-    periodic = {k: "periodic" for k in ("imin", "imax", "jmin", "jmax", "kmin", "kmax")}
-
-    class Still:
-        def frame(self, t):
-            z = np.zeros(3)
-            return type("F", (), dict(V=z, Omega=z, dV=z, dOmega=z))()
-
-    with pytest.raises(ValueError, match="divergence_region = 'span' needs wall faces"):
-        FlowSolver(nodes, None, Still(), 100.0, 0.1, SolverSettings(divergence_region="span"),
-                   boundaries=periodic)
