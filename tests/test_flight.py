@@ -21,7 +21,6 @@ from derivs.flight.linear import fit_flight, linear_flight, sampled_eigenvalues
 from derivs.flight.simfile import Source, load_source, read_simulation, run_simulation
 from derivs.flight.simulate import FlightSettings
 from derivs.linear import analyze
-from derivs.linear.model import LinearModel
 from derivs.resultsfile import load_derivative_set
 
 
@@ -280,7 +279,7 @@ def test_quasi_steady_open_loop_grows_like_the_quasi_steady_pipelines_mode(dcase
     assert r.fit.growth_rate == pytest.approx(lam1.real, rel=0.10)
     assert r.fit.period == pytest.approx(2 * math.pi / abs(lam1.imag), rel=0.10)
     # the body oscillates within the beat, which the averaged model ignores
-    assert r.within_beat["q"] > 10 * abs(r.beat_start[:, 2]).max() * 0.1
+    assert r.within_beat["q"] > np.abs(r.beat_start[:, 2]).max()
 
 
 @pytest.fixture(scope="module")

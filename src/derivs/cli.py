@@ -24,6 +24,7 @@ import sys
 from pathlib import Path
 
 from derivs.aero import AERO_MODELS
+from derivs.flight.models import FLIGHT_MODELS
 from flapcfd.cli import dispatch, wrapped
 from flapcfd.config import ConfigError
 
@@ -279,14 +280,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                                          _flight_text(result)):
             log(f"wrote {path}")
     if args.json:
-        print(json.dumps(result.summary(), allow_nan=False, default=_json_number))
+        print(json.dumps(result.summary(), allow_nan=False))
         return 0
     print(_flight_text(result))
     return 0
-
-
-def _json_number(v: object) -> object:
-    return None if v is None else float(v)  # numpy scalars
 
 
 def _flight_text(r) -> str:
@@ -314,7 +311,8 @@ def _flight_text(r) -> str:
                 for z in ev))
     wb = r.within_beat
     lines.append("within-beat oscillation (peak to peak): " + ", ".join(
-        f"{k} {wb[k]:.2e}" for k in ("u", "w", "q")) + f", theta {math.degrees(wb['theta']):.3f} deg")
+        f"{k} {wb[k]:.2e}" for k in ("u", "w", "q"))
+        + f", theta {math.degrees(wb['theta']):.3f} deg")
     lines += [f"note: {n}" for n in r.notes]
     return "\n".join(lines)
 
@@ -435,7 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
         "designs: Phi+phi_bar (the study's), alpha1+phi_bar, Phi+alpha2, alpha1+alpha2, "
         "placement, lqr; docs: docs/free-flight.md")
     sim.add_argument("case", help="case file (TOML)")
-    sim.add_argument("--aero", default="quasi-steady", choices=["quasi-steady", "cfd", "analytic"],
+    sim.add_argument("--aero", default="quasi-steady", choices=list(FLIGHT_MODELS),
                      help="aerodynamic model (default quasi-steady: seconds; cfd: the level's "
                      "cost per beat)")
     sim.add_argument("--from", dest="source", metavar="RESULTS",

@@ -21,7 +21,7 @@ from derivs.derivset import DerivativeSet
 
 from derivs.problem import CONTROL_LABELS, CONTROL_SUFFIX, STATE_LABELS
 from derivs.linear import LinearAnalysis
-from derivs.problem import CONTROLS, STATES
+from derivs.problem import CONTROLS, LINEAR_RANGE, STATES
 
 __all__ = [
     "design_label",
@@ -291,9 +291,6 @@ def figure(**kw) -> Figure:
     return fig
 
 
-#: Where a linear response leaves the range a linear model holds in
-#: (|δu⁺|, |δw⁺| in U, |δq⁺| in 1/t_w, |δθ| in rad): beyond it the figures say so.
-LINEAR_RANGE = {"u": 0.2, "w": 0.2, "q": 0.5, "theta": 0.35}
 
 
 def design_label(name: str) -> str:

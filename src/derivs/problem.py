@@ -29,6 +29,7 @@ __all__ = [
     "STATE_LABELS",
     "CONTROL_LABELS",
     "VARIABLE_INFO",
+    "LINEAR_RANGE",
     "derivative_name",
     "EvalPoint",
     "kinematics_for",
@@ -67,6 +68,11 @@ VARIABLES = ("u", "w", "q", "Phi", "alpha1", "phi_bar", "alpha2")
 
 #: Suffix of each variable in the derivative names (``Xu``, ``Ma1``, ...).
 _SUFFIX = {"u": "u", "w": "w", "q": "q", **CONTROL_SUFFIX}
+
+
+#: Where a linear response leaves the range a linear model holds in
+#: (|δu⁺|, |δw⁺| in U, |δq⁺| in 1/t_w, |δθ| in rad): beyond it the figures say so.
+LINEAR_RANGE = {"u": 0.2, "w": 0.2, "q": 0.5, "theta": 0.35}
 
 
 #: The cycle-mean force and moment components of every evaluation.

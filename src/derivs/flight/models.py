@@ -28,6 +28,7 @@ from flapcfd.wing.kinematics import BodyMotion, FlappingKinematics, FreeKinemati
 from flapcfd.wing.loads import coefficients, st_c2
 from flapcfd.wing.quasisteady import QuasiSteadyModel
 
+from derivs.aero import EvaluationFailed
 from derivs.flight.control import ControlSchedule
 from derivs.linear.model import LinearModel
 
@@ -297,8 +298,6 @@ class CFDFlight:
         """One flow-solver time step with the motion's current signals; the
         loads at the new level (:class:`~derivs.aero.EvaluationFailed` when
         the flow diverges or the loads are not finite)."""
-        from derivs.aero import EvaluationFailed
-
         try:
             info = self.solver.step()
         except self.setup.divergence_error as exc:

@@ -32,7 +32,7 @@ import json
 import math
 import tempfile
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +45,7 @@ from flapcfd.io.runfile import read_state, write_state
 from flapcfd.wing.kinematics import FreeKinematics
 
 from derivs.case import DerivsCase
-from derivs.flight.body import STATE_NAMES, STATE_UNITS, RigidBody
+from derivs.flight.body import STATE_UNITS, RigidBody
 from derivs.flight.control import ControlSchedule, Controller
 from derivs.flight.models import (
     AnalyticFlight,
@@ -58,7 +58,7 @@ from derivs.flight.models import (
 from derivs.flight.simulate import Flight, FlightHistory, FlightResult, FlightSettings
 from derivs.linear.analysis import LinearAnalysis, analyze
 from derivs.linear.model import LinearModel
-from derivs.problem import CONTROLS, STATES, EvalPoint, kinematics_for
+from derivs.problem import CONTROLS, EvalPoint, kinematics_for
 
 __all__ = ["FORMAT", "Source", "load_source", "run_simulation", "read_simulation"]
 
@@ -72,6 +72,7 @@ _COLUMN_UNITS = {"t": "wing beats (from the start)", **STATE_UNITS, "X": "1 (X+,
                  "converged": "1 (1: converged, 0: not, NaN: no solver)", "wall_s": "s"}
 
 
+@dataclass(frozen=True)
 class Source:
     """Where a simulation's equilibrium, derivatives and designs come from.
 
@@ -91,11 +92,12 @@ class Source:
         The CFD level of a results file's runs.
     """
 
-    def __init__(self, path: str, model_name: str, point: EvalPoint | None,
-                 analysis: LinearAnalysis, runs: Path | None = None,
-                 level: str | None = None) -> None:
-        self.path, self.model_name, self.point = path, model_name, point
-        self.analysis, self.runs, self.level = analysis, runs, level
+    path: str
+    model_name: str
+    point: EvalPoint | None
+    analysis: LinearAnalysis
+    runs: Path | None = None
+    level: str | None = None
 
 
 def _pipeline_level(path: Path) -> str | None:
@@ -234,9 +236,13 @@ def _write(path: Path, flight: Flight, result: FlightResult | None, *, status: s
         seal(raw["checkpoint"])
 
 
+def _root_attrs(f: Any) -> dict[str, Any]:
+    return {k: h5_text(v) if isinstance(v, (bytes, str)) else v for k, v in f.attrs.items()}
+
+
 def _read_checkpoint(path: Path) -> tuple[dict[str, Any], dict[str, Any], np.ndarray]:
     with open_h5(path, FORMAT, what="derivs simulation file") as f:
-        attrs = {k: h5_text(v) if isinstance(v, (bytes, str)) else v for k, v in f.attrs.items()}
+        attrs = _root_attrs(f)
         for g in ("history", "checkpoint"):
             verify(f[g])
         hist = np.column_stack([f["history"][c][()] for c in FlightHistory.COLUMNS])
@@ -250,7 +256,7 @@ def read_simulation(path: str | Path) -> dict[str, Any]:
     ``fit`` (parsed JSON)."""
     path = Path(path)
     with open_h5(path, FORMAT, what="derivs simulation file") as f:
-        attrs = {k: h5_text(v) if isinstance(v, (bytes, str)) else v for k, v in f.attrs.items()}
+        attrs = _root_attrs(f)
         out = {"attrs": attrs,
                "history": {c: f["history"][c][()] for c in FlightHistory.COLUMNS},
                "beats": {k: v[()] for k, v in f["beats"].items()} if "beats" in f else {},

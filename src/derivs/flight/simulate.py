@@ -34,8 +34,7 @@ from derivs.flight.linear import (
 )
 from derivs.flight.models import BodyTrack, FlightAero
 from derivs.linear.model import LinearModel
-from derivs.linear_report import LINEAR_RANGE
-from derivs.problem import CONTROLS, STATES
+from derivs.problem import CONTROLS, LINEAR_RANGE, STATES
 
 __all__ = ["FlightSettings", "FlightHistory", "FlightResult", "Flight", "fly"]
 
@@ -113,6 +112,9 @@ class FlightHistory:
 
     COLUMNS = ("t", *STATE_NAMES, "X", "Z", "M", *(f"c_{c}" for c in CONTROLS), "n_sub",
                "residual", "converged", "wall_s")
+    #: The columns of the state and of the loads.
+    STATE = slice(1, 1 + len(STATE_NAMES))
+    LOADS = slice(STATE.stop, STATE.stop + 3)
 
     def __init__(self) -> None:
         self.rows: list[list[float]] = []
@@ -299,8 +301,8 @@ class Flight:
     def _set_reference(self, held_loads: np.ndarray) -> None:
         n = held_loads.shape[0]
         if n != self.settings.steps_per_beat:
-            raise ValueError(f"one hover beat of {n} load samples for {self.settings.steps_per_beat}"
-                             " steps per beat")
+            raise ValueError(f"one hover beat of {n} load samples for "
+                             f"{self.settings.steps_per_beat} steps per beat")
         self.reference = periodic_oscillation(held_loads, self.body)[-1]
 
     @property
@@ -332,14 +334,15 @@ class Flight:
         spb = s.steps_per_beat
         if self.step == s.hold_beats * spb and s.hold_beats:
             a = self.history.as_array()
-            self._set_reference(a[-spb:, 7:10])
+            self._set_reference(a[-spb:, FlightHistory.LOADS])
             y = np.zeros(len(STATE_NAMES))
             y[:4] = self.reference + s.x0
             # the loads at the release see the released body's velocity
             self.track.set(self.t, y, np.zeros_like(y))
             loads = self.aero.loads(fresh=True)
             self.coupler.release(y, loads)
-            self.history.rows[-1][1:10] = list(y) + list(loads)
+            self.history.rows[-1][FlightHistory.STATE.start:FlightHistory.LOADS.stop] = \
+                list(y) + list(loads)
             self.track.set(self.t, self.coupler.y, self.coupler.rate)
         if s.controller is not None and not self._held(self.step):
             self.schedule.update(self.t, s.controller(self.coupler.y[:4] - self.reference))
@@ -435,8 +438,8 @@ class Flight:
         col = FlightHistory.COLUMNS.index
         spb = s.steps_per_beat
         t = a[:, 0] - s.hold_beats
-        y = a[:, 1:7]
-        loads = a[:, [col("X"), col("Z"), col("M")]]
+        y = a[:, FlightHistory.STATE]
+        loads = a[:, FlightHistory.LOADS]
         ctl = a[:, [col(f"c_{c}") for c in CONTROLS]]
         rel = np.flatnonzero(t >= -1e-12)
         starts = rel[::spb]
@@ -480,7 +483,8 @@ class Flight:
             solver = {k: a[1:, col(k)] for k in ("n_sub", "residual", "converged")}
         return FlightResult(
             settings=s, aero=self.aero.name, t=t, y=y, loads=loads, controls=ctl,
-            reference=self.reference.copy(), beat_start=beat_start, beat_mean=beat_mean, linear_x=lin_x, linear_c=lin_c,
+            reference=self.reference.copy(), beat_start=beat_start, beat_mean=beat_mean,
+            linear_x=lin_x, linear_c=lin_c,
             fit=fit, linear_fit=lin_fit, eigenvalues=eig,
             within_beat={k: float(v) for k, v in zip(STATES, wb)}, status=status,
             wall_s=float(np.nansum(a[:, col("wall_s")])), solver=solver, notes=tuple(notes))

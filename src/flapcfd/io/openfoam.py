@@ -242,9 +242,10 @@ def write_openfoam(grid: Grid, folder: str | Path) -> PolyMesh:
     """Write an OpenFOAM case folder holding the grid's polyMesh (ASCII).
 
     Writes ``constant/polyMesh/points``, ``faces``, ``owner``,
-    ``neighbour`` and ``boundary`` (replacing earlier ones), the placeholder
+    ``neighbour`` and ``boundary`` (replacing earlier ones), minimal
     dictionaries ``system/controlDict``, ``fvSchemes`` and ``fvSolution``
-    where the folder has none (a solver's own are kept), and an empty
+    (empty schemes: enough for a case folder that tools open, not for a
+    solver run) where the folder has none (a solver's own are kept), and an empty
     ``<folder name>.foam`` for ParaView.  Coordinates are in units of the
     mean chord c̄ (``transformPoints`` scales them to metres).
 
