@@ -296,25 +296,31 @@ def heavy(tmp_path_factory, repo_root):
 
 
 def test_quasi_steady_closed_loop_decays_like_the_design(heavy, dcase, qs_source):
-    """The study's design flown with the quasi-steady model: where the body's
-    within-beat oscillation is small (the heavy body) the loop decays at
-    the design's rate; the real hoverfly's oscillation slows the decay
-    (docs/free-flight.md)."""
+    """The study's design flown with the quasi-steady model decays within
+    15 % of the linear theory of the law flown (updated per beat, the
+    sampled-data eigenvalues).  Where the body's within-beat oscillation is
+    small (the heavy body) the loop decays at the design's rate; the real
+    hoverfly's oscillation slows the decay, and needs a fine step to be
+    resolved (−0.100, −0.110, −0.116 at 48, 96, 384 steps per beat;
+    docs/free-flight.md)."""
     rates = {}
-    for name, (dc, src) in {"heavy": heavy, "hoverfly": (dcase, qs_source)}.items():
+    flights = {"heavy": (heavy, 48), "hoverfly": ((dcase, qs_source), 384)}
+    for name, ((dc, src), n) in flights.items():
         r = run_simulation(dc, "quasi-steady", FlightSettings(beats=30, initial={"u": 0.005},
-                                                             steps_per_beat=48),
+                                                             steps_per_beat=n),
                            source=src, control="Phi+phi_bar")
-        design = r.eigenvalues["design"].real.max()
-        rates[name] = (r.fit.dominant, design)
+        rates[name] = (r.fit.dominant, r.eigenvalues["design"].real.max(),
+                       r.eigenvalues["sampled"].real.max())
         # stabilized: settling (on a free-flight equilibrium that may differ
         # from the held-body trim), the beat-to-beat changes die out
         step = np.abs(np.diff(r.beat_mean, axis=0))
         assert np.all(step[-1] < 0.25 * step.max(axis=0))
-    fit, design = rates["heavy"]
+    fit, design, sampled = rates["heavy"]
     assert fit == pytest.approx(design, rel=0.15)
-    fit, design = rates["hoverfly"]
-    assert design < fit < 0.0
+    assert fit == pytest.approx(sampled, rel=0.15)
+    fit, design, sampled = rates["hoverfly"]
+    assert fit == pytest.approx(sampled, rel=0.15)
+    assert design < sampled < fit < 0.0
 
 
 # --------------------------------------------------------------------------- the command
