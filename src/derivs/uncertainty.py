@@ -39,7 +39,8 @@ from derivs.problem import CONTROL_NAMES, STABILITY_NAMES
 from derivs.series import Series
 
 __all__ = ["PARTS", "DERIVATIVE_NAMES", "Uncertainty", "ModeUncertainty", "combine",
-           "derivative_uncertainty", "mode_uncertainty", "derivative_units"]
+           "level_part", "totals", "derivative_uncertainty", "mode_uncertainty",
+           "derivative_units"]
 
 #: The parts of a derivative's error, in the order they are stored.
 PARTS = ("beats", "fit", "level")
@@ -60,6 +61,22 @@ def combine(parts: Mapping[str, float]) -> float:
     if not vals:
         return math.nan
     return math.sqrt(sum(v * v for v in vals))
+
+
+def level_part(dset: DerivativeSet, other: DerivativeSet | None) -> dict[str, float]:
+    """The ``level`` part of every derivative of ``dset``: |D − D_other|
+    against ``other`` (another grid level's set), ``nan`` where ``other``
+    is ``None`` or lacks the derivative."""
+    values = {**dset.stability, **(dset.control or {})}
+    theirs = {} if other is None else {**other.stability, **(other.control or {})}
+    return {n: abs(values[n] - theirs[n]) if n in theirs else math.nan
+            for n in DERIVATIVE_NAMES}
+
+
+def totals(parts: Mapping[str, Mapping[str, float]]) -> dict[str, float]:
+    """Every derivative's error bar, :func:`combine` of its parts
+    (``parts`` by part of :data:`PARTS`, then by derivative name)."""
+    return {n: combine({p: parts[p][n] for p in PARTS}) for n in DERIVATIVE_NAMES}
 
 
 @dataclass(frozen=True)
@@ -199,15 +216,10 @@ def derivative_uncertainty(series: Mapping[str, Series], dset: DerivativeSet,
         beats.update(s.beat_errors())
         fit.update(s.fit_errors())
         by_beat.update(s.by_beat())
-    values = {**dset.stability, **(dset.control or {})}
-    level: dict[str, float] = {}
-    theirs = {} if other is None else {**other.stability, **(other.control or {})}
-    for name in DERIVATIVE_NAMES:
-        level[name] = abs(values[name] - theirs[name]) if name in theirs else math.nan
     parts = {"beats": {n: beats.get(n, math.nan) for n in DERIVATIVE_NAMES},
              "fit": {n: fit.get(n, math.nan) for n in DERIVATIVE_NAMES},
-             "level": level}
-    total = {n: combine({p: parts[p][n] for p in PARTS}) for n in DERIVATIVE_NAMES}
+             "level": level_part(dset, other)}
+    total = totals(parts)
     return Uncertainty(parts=parts, total=total, by_beat=by_beat,
                        modes=mode_uncertainty(dset, total), compare=compare,
                        compare_name="" if other is None else other.name)
