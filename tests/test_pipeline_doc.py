@@ -25,10 +25,13 @@ def test_section_holds_the_files_numbers(results):
     assert f"| αd (deg) | {e['alpha_d_deg']:.3f} | 33 |" in text
     assert f"| φ̄ (deg) | {e['phi_bar_deg']:.3f} | 2.4 |" in text
     mu = results.derivatives.stability["Mu"]
-    assert f"| Mu⁺ | {mu:+.4f} | +2.32 | {mu / 2.32:.3f} |" in text
+    err = results.uncertainty.total["Mu"]
+    assert f"| Mu⁺ | {mu:+.4f} ± {err:.4f} | +2.32 | {mu / 2.32:.3f} |" in text
     assert "| Zq⁺ |" in text and "| +0.00 | — |" in text
     lam = results.analysis.modes[0].eigenvalue
-    assert f"{lam.real:+.4f} {lam.imag:+.4f}i" in text
+    e = results.uncertainty.modes[0]
+    assert (f"| λ1 | {lam.real:+.4f} ± {e.error_real:.4f} "
+            f"| {lam.imag:+.4f} ± {e.error_imag:.4f} |") in text
     assert "+0.0744 +0.1444i" in text  # the published derivatives' oscillatory pair
     n = results.n_evaluated
     assert f"{n} evaluations, {n} periodic" in text
@@ -68,7 +71,7 @@ def test_compare_column(results):
     assert f"| {mu:+.4f} | +0.0000 |" in text
     two = pipeline_section(results.out, title="T", command="c",
                            compare=((results.out, "a"), (results.out, "b")))
-    assert "| a | b |" in two and "difference" not in two
+    assert "| a | b |" in two and "| difference |" not in two
     assert f"| {mu:+.4f} | {mu:+.4f} |" in two
 
 
@@ -104,12 +107,13 @@ def test_runs_of_another_case_in_the_store_are_not_counted(hoverfly_case, repo_r
                             compare=((results.out, "28-point"),))
     ad = f"{results.equilibrium.summary()['alpha_d_deg']:.3f}"
     assert f"| αd (deg) | {ad} | 33 | {ad} |" in text
-    assert "| mode | this run | kind | 28-point | published | kind |" in text
+    assert "| mode | Re λ | Im λ | kind | 28-point | published | kind |" in text
     lam = results.analysis.modes[0].eigenvalue
     z = re.escape(f"{lam.real:+.4f} {lam.imag:+.4f}i")
-    assert re.search(rf"\| λ1 \| [^|]+ \| [^|]+ \| {z} \| \+0\.0744 \+0\.1444i \|", text)
-    assert "| derivative | this run | published | ratio | fit residual (RMS) | std. error " \
-           "| 28-point | difference |" in text
+    assert re.search(rf"\| λ1 \| [^|]+ \| [^|]+ \| [^|]+ \| {z} \| \+0\.0744 \+0\.1444i \|",
+                     text)
+    assert "| derivative | this run ± error | published | ratio | beats | fit | beats < 3 % " \
+           "| fit residual (RMS) | 28-point | difference |" in text
     # and the same from the numbers kept of it (the unused runs, the comparison)
     from tools.pipeline_doc import pipeline_data, pipeline_markdown
 
@@ -190,3 +194,154 @@ def test_command_line_needs_a_results_file_or_from_json(results, tmp_path, capsy
     with pytest.raises(SystemExit):
         main(["--from-json", "--doc", str(doc), "--section", "s"])
     assert "no numbers kept for section 's'" in capsys.readouterr().err
+
+
+def _with_error_bars(results, path, beats, fit=None, level=None, compare=""):
+    """A copy of the results file at ``path`` whose error bars have the
+    ``beats`` part (by name, 0.001 for the others), the ``fit`` and ``level``
+    parts given (``nan`` for the others); their totals and the modes' error
+    bars from :mod:`derivs.uncertainty`."""
+    import math
+
+    from derivs.resultsfile import open_results, write_uncertainty
+    from derivs.uncertainty import DERIVATIVE_NAMES, Uncertainty, mode_uncertainty, totals
+
+    path.write_bytes(results.out.read_bytes())
+    parts = {"beats": {n: beats.get(n, 0.001) for n in DERIVATIVE_NAMES},
+             "fit": {n: (fit or {}).get(n, math.nan) for n in DERIVATIVE_NAMES},
+             "level": {n: (level or {}).get(n, math.nan) for n in DERIVATIVE_NAMES}}
+    total = totals(parts)
+    u = Uncertainty(parts=parts, total=total, by_beat=results.uncertainty.by_beat,
+                    modes=mode_uncertainty(results.derivatives, total), compare=compare,
+                    compare_name="other" if compare else "")
+    with open_results(path, "a") as f:
+        write_uncertainty(f, u)
+    return u
+
+
+def _row(text, name):
+    """The cells of the table row of derivative ``name``."""
+    line = next(x for x in text.splitlines() if x.startswith(f"| {name}⁺ |"))
+    return [c.strip() for c in line.strip("|").split("|")]
+
+
+def test_error_bars_their_parts_and_the_beat_criterion(results, tmp_path):
+    """Each derivative as value ± error bar with its parts, and whether its
+    beat part meets the criterion: below 3 % of |D|, or 0.01 where |D| < 0.3."""
+    import math
+
+    from tools.pipeline_doc import pipeline_data, pipeline_markdown
+
+    v = {**results.derivatives.stability, **results.derivatives.control}
+    assert abs(v["Xu"]) > 0.3 and abs(v["Zw"]) > 0.3
+    assert abs(v["Zu"]) < 0.3 and abs(v["Mq"]) < 0.3
+    beats = {"Xu": 0.029 * abs(v["Xu"]), "Zw": 0.031 * abs(v["Zw"]),  # 3 %: meets, does not
+             "Zu": 0.009, "Mq": 0.011}                              # 0.01: meets, does not
+    copy = tmp_path / "bars.h5"
+    u = _with_error_bars(results, copy, beats, fit={"Xu": 0.004})
+    text = pipeline_section(copy, title="T", command="c")
+    assert ("| derivative | this run ± error | published | ratio | beats | fit | beats < 3 % "
+            "| fit residual (RMS) |") in text
+    assert "std. error" not in text  # the fit part is the standard error: once
+    xu = _row(text, "Xu")
+    assert xu[1] == f"{v['Xu']:+.4f} ± {math.hypot(beats['Xu'], 0.004):.4f}"
+    assert xu[4:7] == [f"{beats['Xu']:.2e}", "4.00e-03", "yes"]
+    assert _row(text, "Zw")[1] == f"{v['Zw']:+.4f} ± {beats['Zw']:.4f}"
+    assert _row(text, "Zw")[4:7] == [f"{beats['Zw']:.2e}", "—", "**no**"]
+    assert _row(text, "Zu")[6] == "yes" and _row(text, "Mq")[6] == "**no**"
+    assert _row(text, "Ma2")[6] == "yes"  # a control derivative, 0.001
+    assert ("Beat convergence: 19 of 21 derivatives meet the criterion; not: "
+            f"Zw⁺ {v['Zw']:+.4f}: beats {beats['Zw']:.4f} = 3.1 % of |D| "
+            f"(limit {0.03 * abs(v['Zw']):.4f}); "
+            f"Mq⁺ {v['Mq']:+.4f}: beats 0.0110 (limit 0.01, |D| < 0.3).") in text
+    assert "no level part: no other grid level was compared" in text
+    # the modes: real and imaginary parts, period and time to double with their bars
+    m, lam = u.modes[0], results.analysis.modes[0]
+    assert "| mode | Re λ | Im λ | kind | published | kind |" in text
+    e_im = f"{m.error_imag:.4f}" if round(m.error_imag, 4) else f"{m.error_imag:.1g}"
+    assert (f"| λ1 | {lam.eigenvalue.real:+.4f} ± {m.error_real:.4f} "
+            f"| {lam.eigenvalue.imag:+.4f} ± {e_im} | oscillatory, unstable; "
+            f"doubles in {lam.time_to_double:.2f} ± {m.time_to_double_error:.2f}, "
+            f"period {lam.period:.2f} ± {m.period_error:.2f} |") in text
+    # these bars' modes, not the run's own
+    assert f"{m.error_real:.4f}" != f"{results.uncertainty.modes[0].error_real:.4f}"
+    # the same from the numbers kept of it
+    data = pipeline_data(copy, title="T", command="c")
+    assert pipeline_markdown(_kept(tmp_path / "v.md", "bars", text, data)) == text
+
+
+def test_a_file_without_error_bars(results, tmp_path):
+    """A results file written before the error bars: the tables as before,
+    and a sentence that it carries none."""
+    from derivs.resultsfile import open_results
+    from tools.pipeline_doc import pipeline_data, pipeline_markdown
+
+    old = tmp_path / "old.h5"
+    old.write_bytes(results.out.read_bytes())
+    with open_results(old, "a") as f:
+        del f["uncertainty"]
+    text = pipeline_section(old, title="T", command="c")
+    assert "The results file carries no error bars (no `uncertainty/` group)" in text
+    assert ("| derivative | this run | published | ratio | fit residual (RMS) | std. error |"
+            in text)
+    mu = results.derivatives.stability["Mu"]
+    assert f"| Mu⁺ | {mu:+.4f} | +2.32 |" in text
+    assert "| mode | this run | kind | published | kind |" in text
+    assert "beats < 3 %" not in text and "Beat convergence" not in text
+    data = pipeline_data(old, title="T", command="c")
+    assert data["uncertainty"] is None
+    assert pipeline_markdown(_kept(tmp_path / "v.md", "old", text, data)) == text
+    del data["uncertainty"]  # numbers kept before the error bars were
+    assert pipeline_markdown(data) == text
+    with pytest.raises(ValueError, match="no error bars stored"):
+        pipeline_data(old, title="T", command="c", level_compare=old)
+
+
+def test_the_level_part_from_another_file(results, repo_root, tmp_path, capsys):
+    """``--level-compare OTHER``: |D − D_other| becomes the level part, the
+    error bars and the modes' are combined again with it; a file whose level
+    part is stored already keeps its own."""
+    import math
+
+    from derivs.resultsfile import load_derivative_set
+    from derivs.uncertainty import mode_uncertainty
+    from tools import markdown
+    from tools.pipeline_doc import pipeline_markdown
+
+    other = repo_root / "cases" / "hoverfly-published-derivatives.toml"
+    theirs = load_derivative_set(other)
+    v = {**results.derivatives.stability, **results.derivatives.control}
+    text = pipeline_section(results.out, title="T", command="c", level_compare=other)
+    assert "| beats | fit | level | beats < 3 % |" in text
+    assert re.search(r"level, \|D − D_other\| against `[^`]*cases/hoverfly-published-derivatives"
+                     rf"\.toml` \({theirs.name}; given to this section's command\)", text)
+    stored = results.uncertainty
+    level = abs(v["Ma2"] - theirs.control["Ma2"])
+    row = _row(text, "Ma2")
+    total = math.sqrt(stored.parts["beats"]["Ma2"] ** 2 + stored.parts["fit"]["Ma2"] ** 2
+                      + level ** 2)
+    assert row[1] == f"{v['Ma2']:+.4f} ± {total:.4f}" and row[6] == f"{level:.2e}"
+    assert row[7] == "yes"  # the criterion is the beat part's alone
+    modes = mode_uncertainty(results.derivatives,
+                             {n: math.sqrt(sum(stored.parts[p][n] ** 2 for p in ("beats", "fit"))
+                                           + (v[n] - theirs.stability[n]) ** 2)
+                              for n in results.derivatives.stability})
+    assert f"{modes[0].eigenvalue.real:+.4f} ± {modes[0].error_real:.4f} |" in text
+    # the command line, and again from the kept numbers
+    doc = tmp_path / "validation.md"
+    assert main([str(results.out), "--doc", str(doc), "--section", "lv", "--command", "c",
+                 "--title", "T", "--level-compare", str(other)]) == 0
+    assert f"<!-- BEGIN lv -->\n{text}<!-- END lv -->" in doc.read_text()
+    assert pipeline_markdown(markdown.section_data(doc, "lv")) == text
+    with pytest.raises(SystemExit):
+        main(["--from-json", "--doc", str(doc), "--section", "lv", "--level-compare", "x"])
+    assert "drop --level-compare" in capsys.readouterr().err
+    # a level part stored by derivs run --compare is the file's own
+    copy = tmp_path / "stored.h5"
+    _with_error_bars(results, copy, {}, level={"Xu": 0.05}, compare="coarse.h5")
+    text = pipeline_section(copy, title="T", command="c")
+    assert ("level, |D − D_other| against `coarse.h5` (other; stored in the results file by "
+            "`derivs run --compare`)") in text
+    assert _row(text, "Xu")[6] == "5.00e-02" and _row(text, "Zu")[6] == "—"
+    with pytest.raises(ValueError, match="already comes from coarse.h5"):
+        pipeline_section(copy, title="T", command="c", level_compare=other)
