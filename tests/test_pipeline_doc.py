@@ -270,7 +270,7 @@ def test_error_bars_their_parts_and_the_beat_criterion(results, tmp_path):
     assert pipeline_markdown(_kept(tmp_path / "v.md", "bars", text, data)) == text
 
 
-def test_a_file_without_error_bars(results, tmp_path):
+def test_a_file_without_error_bars(results, tmp_path, capsys):
     """A results file written before the error bars: the tables as before,
     and a sentence that it carries none."""
     from derivs.resultsfile import open_results
@@ -295,6 +295,10 @@ def test_a_file_without_error_bars(results, tmp_path):
     assert pipeline_markdown(data) == text
     with pytest.raises(ValueError, match="no error bars stored"):
         pipeline_data(old, title="T", command="c", level_compare=old)
+    with pytest.raises(SystemExit):
+        main([str(old), "--doc", str(tmp_path / "v.md"), "--section", "s", "--command", "c",
+              "--level-compare", str(results.out)])
+    assert "no error bars stored (no uncertainty/ group)" in capsys.readouterr().err
 
 
 def test_the_level_part_from_another_file(results, repo_root, tmp_path, capsys):

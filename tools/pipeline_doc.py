@@ -730,15 +730,18 @@ def main(argv: list[str] | None = None) -> int:
         with open_results(args.results) as f:
             level = read_runs_header(f).settings.get("level", "?")
         title = args.title or f"The whole pipeline with the CFD, level {level}"
-        data = pipeline_data(
-            args.results, title=title, command=args.command, wall_s=args.wall_s,
-            load=load_summary(args.load_samples) if args.load_samples else None,
-            commit=args.commit, published=args.published,
-            note=Path(args.note_file).read_text().strip() if args.note_file else "",
-            compare=tuple((f, label) for f, label in args.compare),
-            figures=tuple(args.figure),
-            pipeline_s=pipeline_elapsed(args.pipeline_log) if args.pipeline_log else None,
-            level_compare=args.level_compare)
+        try:
+            data = pipeline_data(
+                args.results, title=title, command=args.command, wall_s=args.wall_s,
+                load=load_summary(args.load_samples) if args.load_samples else None,
+                commit=args.commit, published=args.published,
+                note=Path(args.note_file).read_text().strip() if args.note_file else "",
+                compare=tuple((f, label) for f, label in args.compare),
+                figures=tuple(args.figure),
+                pipeline_s=pipeline_elapsed(args.pipeline_log) if args.pipeline_log else None,
+                level_compare=args.level_compare)
+        except ValueError as e:  # e.g. a level part for a file without error bars
+            p.error(str(e))
     text = pipeline_markdown(data)
     kept = markdown.write_section(args.doc, args.section, text, data)
     print(f"wrote section {args.section} of {args.doc} (numbers kept in {kept})")
