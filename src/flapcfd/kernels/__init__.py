@@ -15,6 +15,8 @@ modules are
 * :mod:`~flapcfd.kernels.lines` — line-implicit (i-line) symmetric
   Gauss–Seidel sweeps, block-tridiagonal solves, the j-line relaxation of
   the cut sheets;
+* :mod:`~flapcfd.kernels.multigrid` — restriction and prolongation of the
+  FAS multigrid in pseudo time;
 * :mod:`~flapcfd.kernels.tracing` — the grid generator's trajectory tracer.
 
 Every kernel is decorated with :data:`flapcfd.kernels._jit.kernel`, numba's
@@ -39,13 +41,15 @@ from .lusgs import (
     apply_update, lusgs_sweeps, lusgs_sweeps_kblocks,
     wall_block_diagonal, wall_block_matrix,
 )
+from .multigrid import fas_forcing, prolong_correction, restrict_cells, restrict_state
 from .sources import add_sources, weighted_residual_norm
 
 __all__ = [
     "CUT", "DIRICHLET", "FARFIELD", "KIND_CODES", "PAD", "PERIODIC", "WALL",
     "ac_abs_times", "ac_eigenvalues", "ac_jac_times", "ac_outgoing_times", "add_i_fluxes",
     "add_jk_fluxes", "add_sources", "apply_update", "block_tridiag_solve", "cell_gradients",
-    "cell_laplacian", "face_flux", "face_visc",
+    "cell_laplacian", "face_flux", "face_visc", "fas_forcing", "prolong_correction",
+    "restrict_cells", "restrict_state",
     "fill_ghost_gradients", "fill_ghosts", "first_nonfinite", "iline_factor",
     "iline_sweeps_kblocks", "jline_sheet_relax", "lusgs_sweeps", "lusgs_sweeps_kblocks",
     "wall_block_diagonal", "wall_block_matrix", "wall_flux", "wall_loads", "wall_pressure",

@@ -62,6 +62,11 @@ SWEEPS: dict[str, Callable[..., None]] = {
 #: Jacobian-free Newton–Krylov (GMRES right-preconditioned by one sweep of
 #: ``preconditioner``)
 RELAXATIONS = ("lusgs", "iline", "gmres")
+#: the smoothers of the FAS multigrid (``SolverSettings.multigrid_levels``)
+MG_SMOOTHERS = ("lusgs", "iline")
+#: its cycles and prolongations (``mg_cycle``, ``mg_prolong``)
+MG_CYCLES = ("V", "W")
+MG_PROLONGATIONS = ("injection", "trilinear")
 #: span blocks of the kblocks orderings
 KBLOCKS = 2
 #: sub-iteration convergence tests (``SolverSettings.convergence``): the
@@ -196,6 +201,30 @@ class SolverSettings:
         sub-iterations (1: every one; larger keeps the factorisation of an
         earlier iterate, refreshed at least at the first sub-iteration of
         every step).
+    multigrid_levels : int
+        FAS geometric multigrid in pseudo time (docs/solver.md, "Multigrid
+        in pseudo time (FAS)"; :mod:`flapcfd.solver.multigrid`): 0 or 1
+        (the default): off; n ≥ 2: up to n grid levels (the fine one
+        included; fewer where a direction of the node-subsampled coarse
+        grids would drop below 3 cells).  Then every sub-iteration is one
+        FAS cycle whose smoother is ``relaxation`` (``"lusgs"`` or
+        ``"iline"``; not ``"gmres"``).
+    mg_pre, mg_post : int
+        With multigrid: smoothing sweeps before the restriction and after
+        the prolongation on every level but the coarsest (at least one of
+        the two positive).
+    mg_coarse : int
+        With multigrid: sweeps on the coarsest level.
+    mg_cycle : str
+        With multigrid: ``"V"`` (one visit of the next coarser level per
+        cycle) or ``"W"`` (two).
+    mg_prolong : str
+        With multigrid: the prolongation of the coarse correction,
+        ``"injection"`` (the parent's value) or ``"trilinear"``
+        (tensor-product linear interpolation between the coarse cell
+        centres in index coordinates, periodic in j).
+    mg_damping : float
+        With multigrid: factor in (0, 2] on the prolonged correction.
     """
 
     beta: float = 10.0
@@ -221,6 +250,13 @@ class SolverSettings:
     krylov_dim: int = 20
     krylov_tol: float = 0.05
     sheet_lines: bool = False
+    multigrid_levels: int = 0
+    mg_pre: int = 1
+    mg_post: int = 1
+    mg_coarse: int = 2
+    mg_cycle: str = "V"
+    mg_prolong: str = "trilinear"
+    mg_damping: float = 1.0
 
     def __post_init__(self) -> None:
         if not self.beta > 0:
@@ -264,6 +300,23 @@ class SolverSettings:
             raise ValueError(f"line_refactor must be >= 1, got {self.line_refactor}")
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0, got {self.threads}")
+        if self.multigrid_levels < 0:
+            raise ValueError(f"multigrid_levels must be >= 0, got {self.multigrid_levels}")
+        if self.multigrid_levels > 1 and self.relaxation not in MG_SMOOTHERS:
+            raise ValueError(f"multigrid_levels > 1 needs relaxation in {MG_SMOOTHERS} (the "
+                             f"smoother of the FAS cycle), got {self.relaxation!r}")
+        if self.mg_pre < 0 or self.mg_post < 0 or self.mg_pre + self.mg_post < 1:
+            raise ValueError(f"mg_pre and mg_post must be >= 0 and not both 0, got "
+                             f"{self.mg_pre}, {self.mg_post}")
+        if self.mg_coarse < 1:
+            raise ValueError(f"mg_coarse must be >= 1, got {self.mg_coarse}")
+        if self.mg_cycle not in MG_CYCLES:
+            raise ValueError(f"mg_cycle must be one of {MG_CYCLES}, got {self.mg_cycle!r}")
+        if self.mg_prolong not in MG_PROLONGATIONS:
+            raise ValueError(f"mg_prolong must be one of {MG_PROLONGATIONS}, got "
+                             f"{self.mg_prolong!r}")
+        if not 0 < self.mg_damping <= 2:
+            raise ValueError(f"mg_damping must lie in (0, 2], got {self.mg_damping}")
 
     @property
     def div_drop(self) -> float:
@@ -398,6 +451,7 @@ class FlowSolver:
         dirichlet: PointFunction | None = None,
         source: PointFunction | None = None,
         freestream: npt.ArrayLike | None = None,
+        metrics: Metrics | None = None,
     ) -> None:
         if hasattr(grid_nodes, "nodes"):
             if k_wall is None:
@@ -416,7 +470,12 @@ class FlowSolver:
         self.steady = math.isinf(dt)
         self.t = 0.0
         self.step_count = 0
-        self.metrics = m = compute_metrics(nodes)
+        self.metrics = m = compute_metrics(nodes) if metrics is None else metrics
+        if m.vol.shape != tuple(n - 1 for n in nodes.shape[:3]):
+            raise ValueError(f"metrics of cells {m.vol.shape} do not fit nodes {nodes.shape}")
+        self._nodes = nodes
+        self._k_wall = None if k_wall is None else (int(k_wall[0]), int(k_wall[1]))
+        self._boundaries = dict(boundaries or OH_BOUNDARIES)
         self.shape = ni, nj, nk = m.vol.shape
         self._dirichlet = dirichlet
         self._source = source
@@ -441,6 +500,8 @@ class FlowSolver:
         self._qnm1 = np.zeros((ni, nj, nk, 4))
         self._qprev = np.zeros((ni, nj, nk, 4))
         self._src = np.zeros((ni, nj, nk, 4) if source is not None else (1, 1, 1, 4))
+        self._has_src = source is not None
+        self._mg: Any = None  # the FAS levels (flapcfd.solver.multigrid), made on first use
         self._div_partial = np.zeros(ni)
         self._sq_partial = np.zeros(ni)
         self._divsq_partial = np.zeros(ni)
@@ -792,7 +853,7 @@ class FlowSolver:
         rdt = 0.0 if self.steady else 1.0 / self.dt
         span = self._needs_span_norms()
         w = self.span_weight() if span else self._no_weight
-        kn.add_sources(q, self._qn, self._qnm1, self._vol, self._src, self._source is not None,
+        kn.add_sources(q, self._qn, self._qnm1, self._vol, self._src, self._has_src,
                        self._Om, rdt, li, lj, lk, 1.0 / st.cfl, st.beta, self._res, self._diag,
                        self._sq_partial, self._div_partial, self._divsq_partial, w, span,
                        self._wsq_partial, self._wdivsq_partial)
@@ -800,6 +861,26 @@ class FlowSolver:
         return (math.sqrt(self._sq_partial.sum() / self._vol_total),
                 float(self._div_partial.max()),
                 math.sqrt(self._divsq_partial.sum() / self._vol_total))
+
+    def _enable_forcing(self) -> None:
+        """Give the cell-integrated source slot a full array (zeros) for a
+        forcing set from outside (the FAS coarse levels); it stays
+        subtracted from R* until ``_has_src`` is cleared."""
+        if self._src.shape[:3] != self.shape:
+            self._src = np.zeros(self.shape + (4,))
+        self._has_src = True
+
+    def multigrid(self) -> Any:
+        """The FAS levels (:class:`flapcfd.solver.multigrid.Multigrid`) of
+        the settings' ``multigrid_levels``, made on first use (None with
+        multigrid off)."""
+        n = self.settings.multigrid_levels
+        if n < 2:
+            return None
+        if self._mg is None or self._mg.requested != n:
+            from flapcfd.solver.multigrid import Multigrid
+            self._mg = Multigrid(self, n)
+        return self._mg
 
     def spatial_residual(self, t: float | None = None) -> Array:
         """The spatial operator R(q) (face fluxes, frame term and any given
@@ -1005,6 +1086,9 @@ class FlowSolver:
         loads_prev: Array | None = None
         calm = 0  # consecutive sub-iterations with the loads within tolerance
         self._line_age = -1
+        mg = self.multigrid()
+        if mg is not None:
+            mg.start_step(t_new)
         with self._threads():
             for m in range(st.max_subiterations + 1):
                 res, div, dl = self.residual()
@@ -1038,6 +1122,10 @@ class FlowSolver:
                     break
                 if st.relaxation == "gmres":
                     n_sub += self._newton_krylov_update(st.max_subiterations - n_sub)
+                    continue
+                if mg is not None:
+                    mg.cycle()
+                    n_sub += 1
                     continue
                 self._sweep()
                 n_sub += 1
