@@ -1,0 +1,175 @@
+"""FAS multigrid in pseudo time (flapcfd.solver.multigrid, docs/solver.md
+"Multigrid in pseudo time (FAS)"): coarse grids by node subsampling, metric
+agglomeration, the transfers, the fixed point and the convergence of a
+smoke step."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from flapcfd import kernels as kn
+from flapcfd.mesh.metrics import closure_errors
+from flapcfd.solver.flow import FlowSolver, SolverSettings
+from flapcfd.solver.multigrid import (
+    Multigrid, agglomerate_metrics, coarse_indices, level_indices, prolongation_table,
+)
+from flapcfd.solver.run import make_setup
+from flapcfd.wing.kinematics import FlappingKinematics
+
+from test_solver_verification import tiny_oh_grid
+
+P = kn.PAD
+
+
+@pytest.fixture(scope="module")
+def smoke(hoverfly_case):
+    return make_setup(hoverfly_case, "smoke")
+
+
+@pytest.fixture(scope="module")
+def tiny(hoverfly_case):
+    nodes, k_wall = tiny_oh_grid()
+    return FlowSolver(nodes, k_wall, FlappingKinematics.from_case(hoverfly_case), 400.0, 0.1,
+                      SolverSettings(multigrid_levels=3))
+
+
+def test_coarse_indices_keep_the_ends_the_span_ends_and_the_mirror():
+    assert list(coarse_indices(13)) == [0, 2, 4, 6, 8, 10, 12]
+    # odd segments: one coarse cell of 3 fine cells, a single cell stays
+    k = coarse_indices(21, (5, 15))
+    assert {0, 5, 15, 20} <= set(k) and np.diff(k).max() <= 3
+    assert list(coarse_indices(5, (1, 4))) == [0, 1, 4]
+    j = coarse_indices(25, mirror=True)
+    assert 12 in j and list(j) == list(24 - j[::-1])
+    j = coarse_indices(1 + 2 * 27, mirror=True)  # an odd half (the paper's 108 cells)
+    assert 27 in j and list(j) == list(54 - j[::-1]) and (len(j) - 1) % 2 == 0
+    with pytest.raises(ValueError, match="even number"):
+        coarse_indices(24, mirror=True)
+
+
+def test_levels_of_the_smoke_grid(smoke):
+    mg = Multigrid(smoke.solver, 5)
+    assert [lv.shape for lv in mg.levels] == [(12, 24, 20), (6, 12, 9), (3, 6, 4)]
+    assert [lv._k_wall for lv in mg.levels] == [(5, 15), (2, 7), (1, 3)]
+
+
+def test_agglomerated_metrics_are_the_sums_of_the_children(tiny):
+    m = tiny.metrics
+    idx = level_indices(tiny._nodes.shape[:3], tiny._k_wall)
+    assert list(idx[2]) == [0, 3, 5, 7, 10]  # odd segments 3, 4, 3
+    cm = agglomerate_metrics(m, idx)
+    ii, jj, kk = idx
+    for I, J, K in [(0, 0, 0), (1, 3, 2), (len(ii) - 2, len(jj) - 2, len(kk) - 2)]:
+        ch = (slice(ii[I], ii[I + 1]), slice(jj[J], jj[J + 1]), slice(kk[K], kk[K + 1]))
+        assert cm.vol[I, J, K] == pytest.approx(m.vol[ch].sum(), rel=1e-14)
+        np.testing.assert_allclose(cm.xc[I, J, K],
+                                   (m.vol[ch][..., None] * m.xc[ch]).sum((0, 1, 2))
+                                   / m.vol[ch].sum(), rtol=1e-13)
+        # the coarse faces cover the fine faces at their node planes
+        np.testing.assert_allclose(cm.Si[I, J, K], m.Si[ii[I], ch[1], ch[2]].sum((0, 1)),
+                                   rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(cm.Sj[I, J, K], m.Sj[ch[0], jj[J], ch[2]].sum((0, 1)),
+                                   rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(cm.Mk[I, J, K], m.Mk[ch[0], ch[1], kk[K]].sum((0, 1)),
+                                   rtol=1e-13, atol=1e-15)
+    assert cm.vol.sum() == pytest.approx(m.vol.sum(), rel=1e-14)
+    cs, cmom = closure_errors(cm)
+    assert cs < 1e-12 and cmom < 1e-12
+
+
+def test_transfers_of_constants_and_of_the_residual_sum(tiny):
+    mg = tiny.multigrid()
+    f, c, tr = mg.levels[0], mg.levels[1], mg.transfers[0]
+    ii, jj, kk = tr.idx
+    q0 = np.array([0.3, -1.2, 2.5, 0.7])
+    f._q[...] = q0
+    kn.restrict_state(f._q, f._vol, ii, jj, kk, c._vol, c._q)
+    np.testing.assert_allclose(c._q[P:-P, P:-P, P:-P], np.broadcast_to(q0, c._qn.shape),
+                               rtol=1e-14)
+    rng = np.random.default_rng(3)
+    resf = rng.standard_normal(f._res.shape)
+    resc = rng.standard_normal(c._res.shape)
+    src = np.zeros_like(resc)
+    r_before = resc.copy()
+    kn.fas_forcing(resc, resf, ii, jj, kk, src)
+    np.testing.assert_allclose(resc.sum((0, 1, 2)), resf.sum((0, 1, 2)), rtol=1e-12)
+    np.testing.assert_allclose(src, r_before - resc, rtol=0, atol=1e-14)
+    for kind in ("injection", "trilinear"):
+        qc = np.zeros_like(c._q)
+        qc[...] = 1.5
+        qc[..., 2] = -0.25
+        f._q[...] = 2.0
+        kn.prolong_correction(qc, np.zeros_like(qc), *tr.tables[kind], 1.0, f._q)
+        inner = f._q[P:-P, P:-P, P:-P]
+        np.testing.assert_allclose(inner[..., [0, 1, 3]], 3.5, rtol=1e-14)
+        np.testing.assert_allclose(inner[..., 2], 1.75, rtol=1e-14)
+
+
+def test_trilinear_table_interpolates_linear_index_functions():
+    idx = coarse_indices(13)
+    lo, hi, w = prolongation_table(idx, "trilinear")
+    cc = 0.5 * (idx[:-1] + idx[1:])
+    fc = np.arange(12) + 0.5
+    interp = (1 - w) * cc[lo] + w * cc[hi]
+    inside = (fc >= cc[0]) & (fc <= cc[-1])
+    np.testing.assert_allclose(interp[inside], fc[inside], atol=1e-14)
+    lo, hi, w = prolongation_table(coarse_indices(25, mirror=True), "trilinear", periodic=True)
+    assert lo[0] == 11 and hi[0] == 0 and w[0] == pytest.approx(0.75)
+
+
+def test_settings_are_validated():
+    for bad, msg in ((dict(multigrid_levels=-1), "multigrid_levels"),
+                     (dict(multigrid_levels=3, relaxation="gmres"), "relaxation"),
+                     (dict(mg_pre=0, mg_post=0), "mg_pre"),
+                     (dict(mg_coarse=0), "mg_coarse"),
+                     (dict(mg_cycle="F"), "mg_cycle"),
+                     (dict(mg_prolong="cubic"), "mg_prolong"),
+                     (dict(mg_damping=0.0), "mg_damping")):
+        with pytest.raises(ValueError, match=msg):
+            SolverSettings(**bad)
+    assert SolverSettings().multigrid_levels == 0
+
+
+def _converged_smoke(smoke, drop):
+    s = smoke.solver
+    s.load_state({"q": np.zeros(s._qn.shape), "q_prev": np.zeros(s._qn.shape), "t": 0.0,
+                  "step": 0})
+    s.settings = SolverSettings(residual_drop=drop, max_subiterations=3000)
+    for _ in range(2):
+        info = s.step()
+        assert info.converged
+    return s
+
+
+def test_a_cycle_leaves_a_converged_state_unchanged(smoke):
+    s = _converged_smoke(smoke, 1e-10)
+    s.settings = dataclasses.replace(s.settings, multigrid_levels=3)
+    mg = s.multigrid()
+    assert len(mg.levels) == 3
+    # the last step's time levels and frame are still in place
+    mg.start_step(s.t)
+    q = s._q[P:-P, P:-P, P:-P].copy()
+    s.residual()
+    mg.cycle()
+    dq = np.abs(s._q[P:-P, P:-P, P:-P] - q).max(axis=(0, 1, 2))
+    scale = np.abs(q).max(axis=(0, 1, 2))
+    assert (dq <= 1e-7 * scale).all(), (dq, scale)
+
+
+def test_fas_converges_a_smoke_step_like_lusgs_in_fewer_cycles(smoke):
+    s = smoke.solver
+    out = {}
+    for name, mgl in (("lusgs", 0), ("fas", 3)):
+        _converged_smoke(smoke, 1e-3)
+        state = s.state()
+        s.settings = SolverSettings(residual_drop=1e-8, max_subiterations=2000,
+                                    multigrid_levels=mgl)
+        s.load_state(state)
+        info = s.step()
+        assert info.converged, (name, info)
+        out[name] = (info.n_sub, np.concatenate(s.loads()))
+    np.testing.assert_allclose(out["fas"][1], out["lusgs"][1], rtol=0, atol=1e-6)
+    assert out["fas"][0] < out["lusgs"][0], {k: v[0] for k, v in out.items()}
