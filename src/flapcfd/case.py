@@ -232,6 +232,26 @@ CASE_SCHEMA: dict[str, Table] = {
                 "int", "convergence = 'loads': consecutive sub-iterations that must all be "
                 "within loads_tolerance", default=3, lo=1, hi=1000,
             ),
+            "multigrid_levels": F(
+                "int", "FAS geometric multigrid in pseudo time: 0 or 1: off; n >= 2: up to n "
+                "grid levels (node-subsampled, the fine one included), every sub-iteration "
+                "one cycle (docs/solver.md)", default=0, lo=0, hi=10,
+            ),
+            "mg_pre": F("int", "multigrid: smoothing sweeps before the restriction",
+                        default=1, lo=0, hi=100),
+            "mg_post": F("int", "multigrid: smoothing sweeps after the prolongation (mg_pre + "
+                         "mg_post >= 1)", default=1, lo=0, hi=100),
+            "mg_coarse": F("int", "multigrid: sweeps on the coarsest level", default=2, lo=1,
+                           hi=1000),
+            "mg_cycle": F("str", "multigrid: 'V' (one coarse visit per cycle) or 'W' (two)",
+                          default="V", choices=("V", "W")),
+            "mg_prolong": F(
+                "str", "multigrid: prolongation of the coarse correction, 'injection' or "
+                "'trilinear' (interpolation between coarse cell centres)", default="trilinear",
+                choices=("injection", "trilinear"),
+            ),
+            "mg_damping": F("float", "multigrid: factor on the prolonged correction",
+                            default=1.0, lo=0, hi=2, lo_open=True),
         },
         optional=True,
     ),

@@ -31,6 +31,7 @@ import numpy.typing as npt
 
 from flapcfd import kernels as kn
 from flapcfd.mesh.metrics import Metrics, compute_metrics
+from flapcfd.solver.multigrid import Multigrid
 from flapcfd.threads import resolve as resolve_threads
 from flapcfd.threads import using as using_threads
 from flapcfd.wing.kinematics import Motion
@@ -337,7 +338,8 @@ class SolverSettings:
 
 #: The settings a case file's ``[cfd]`` table holds (docs/case-files.md).
 CASE_KEYS = ("beta", "max_subiterations", "residual_drop", "convergence", "divergence_drop",
-             "divergence_region", "loads_tolerance", "loads_window")
+             "divergence_region", "loads_tolerance", "loads_window", "multigrid_levels",
+             "mg_pre", "mg_post", "mg_coarse", "mg_cycle", "mg_prolong", "mg_damping")
 
 
 def _loads_within(loads: Array, before: Array, tol: float) -> bool:
@@ -878,7 +880,6 @@ class FlowSolver:
         if n < 2:
             return None
         if self._mg is None or self._mg.requested != n:
-            from flapcfd.solver.multigrid import Multigrid
             self._mg = Multigrid(self, n)
         return self._mg
 

@@ -19,7 +19,7 @@ src = R*_c(I q) − Σ R*_f; ``mg_cycle`` V (one) or W (two) coarse visits,
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -28,9 +28,6 @@ from flapcfd.kernels.multigrid import (
     fas_forcing, prolong_correction, restrict_cells, restrict_state,
 )
 from flapcfd.mesh.metrics import Metrics
-
-if TYPE_CHECKING:
-    from flapcfd.solver.flow import FlowSolver
 
 __all__ = ["coarse_indices", "level_indices", "agglomerate_metrics", "prolongation_table",
            "Multigrid", "MIN_COARSE_CELLS"]
@@ -178,10 +175,9 @@ class Multigrid:
     fine one included), fewer where a direction would drop below
     :data:`MIN_COARSE_CELLS` cells."""
 
-    def __init__(self, fine: FlowSolver, levels: int) -> None:
-        from flapcfd.solver.flow import FlowSolver
-
-        self.levels: list[FlowSolver] = [fine]
+    def __init__(self, fine: Any, levels: int) -> None:
+        solver = type(fine)  # a coarse level is a solver of the fine one's class
+        self.levels: list[Any] = [fine]
         #: the levels asked for (``multigrid_levels``)
         self.requested = int(levels)
         self.transfers: list[_Transfer] = []
@@ -199,7 +195,7 @@ class Multigrid:
             ckw = None
             if k_wall is not None:
                 ckw = tuple(int(np.searchsorted(idx[2], k)) for k in k_wall)
-            c = FlowSolver(cnodes, ckw, fine.motion, fine.Re, fine.dt, cst,
+            c = solver(cnodes, ckw, fine.motion, fine.Re, fine.dt, cst,
                            boundaries=fine._boundaries, dirichlet=fine._dirichlet,
                            freestream=fine._qinf, metrics=cm)
             c._enable_forcing()
