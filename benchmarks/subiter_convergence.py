@@ -17,7 +17,8 @@ same steps from the same state with further overrides, in the same process
 (timings comparable on a noisy machine); per variant one warm-up step
 (compilation, undone) precedes the timed steps.  With FAS multigrid
 (``multigrid_levels``) a sub-iteration is one cycle, and the summary adds
-the levels and the nominal cost of a cycle in fine sweeps.  The per-step "rate" is
+the levels and the nominal cost of a cycle in fine-grid residual
+evaluations and sweeps (a LU-SGS sub-iteration: one of each).  The per-step "rate" is
 (res/res0)^(1/n_sub), the mean residual reduction per sub-iteration.
 """
 
@@ -133,9 +134,9 @@ def main() -> None:
             hists[f"{name}|step{m}"] = h
         nsub = r[:, 0].sum()
         mg = s.multigrid()
-        work = mg.work_per_cycle() if mg is not None else 1.0
-        mgtxt = (f"FAS levels {[l.shape for l in mg.levels]}, nominal work {work:.2f} "
-                 f"fine sweeps/cycle, " if mg is not None else "")
+        wr, ws = mg.work_per_cycle() if mg is not None else (0.0, 1.0)
+        mgtxt = (f"FAS levels {[l.shape for l in mg.levels]}, per cycle {wr + 1:.2f} fine "
+                 f"residuals (with the test's) + {ws:.2f} fine sweeps, " if mg is not None else "")
 
         def drop(col: int, r: np.ndarray = r) -> str:
             return f"{np.exp(np.log(r[:, col]).mean()):.2e} (worst {r[:, col].max():.2e})"
@@ -146,7 +147,7 @@ def main() -> None:
                 f"max-div {drop(2)}, L2-div {drop(3)}; converged {int(r[:, 4].sum())}/{n}, "
                 f"wall {wall:.1f} s, {wall / n:.3f} s/step, "
                 f"{1e3 * wall / max(nsub, 1):.2f} ms/sub-it, {mgtxt}"
-                f"{work * r[:, 0].mean():.1f} nominal fine sweeps/step "
+                f"{ws * r[:, 0].mean():.1f} fine sweeps/step "
                 f"({wall / n * setup.steps_per_cycle:.1f} s per cycle); "
                 f"means CV {c[:, 0].mean():.4f} CH {c[:, 1].mean():.4f} CM {c[:, 2].mean():.4f}")
         print(line, flush=True)

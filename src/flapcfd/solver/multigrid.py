@@ -256,23 +256,30 @@ class Multigrid:
             s.residual()
             s._sweep()
 
-    def work_per_cycle(self) -> float:
-        """Nominal cost of a cycle in fine-grid sweeps (one residual and one
-        sweep of the fine grid each; a residual alone counted as half),
-        the coarse levels by their cell counts; the convergence test's
-        residual of the fine level not counted (LU-SGS has it too)."""
+    def work_per_cycle(self) -> tuple[float, float]:
+        """Nominal cost of a cycle: (residual evaluations, sweeps) in units
+        of the fine grid's (the coarse levels by their cell counts), the
+        convergence test's residual of the fine level not counted (a
+        LU-SGS sub-iteration is one residual and one sweep by the same
+        count; on the hover grids a residual costs about 3 sweeps)."""
         st = self.levels[0].settings
         gamma = 2 if st.mg_cycle == "W" else 1
-        total, visits = 0.0, 1.0
+        res = sweeps = 0.0
+        visits = 1.0
         last = len(self.levels) - 1
         for m, n in enumerate(self.cells):
-            r = n / self.cells[0]
+            r = visits * n / self.cells[0]
             if m == last:
-                total += visits * r * st.mg_coarse
+                # the first of the coarsest sweeps reuses the forcing's residual
+                res += r * (st.mg_coarse - 1)
+                sweeps += r * st.mg_coarse
             else:
-                # pre + post sweeps, the residual before restriction, the
-                # coarse level's R*(I q) (half a sweep of the next level)
-                total += visits * r * (st.mg_pre + st.mg_post + 0.5 * (st.mg_pre > 0))
-                total += visits * 0.5 * self.cells[m + 1] / self.cells[0]
+                # pre sweeps (the first on the given residual), the residual
+                # for the restriction, post sweeps; the next level's R*(I q)
+                res += r * (max(st.mg_pre - 1, 0) + (1 if st.mg_pre else 0) + st.mg_post)
+                sweeps += r * (st.mg_pre + st.mg_post)
+                res += visits * self.cells[m + 1] / self.cells[0]
+                if gamma == 2:  # the second visit starts with a fresh residual
+                    res += visits * self.cells[m + 1] / self.cells[0]
             visits *= gamma
-        return total
+        return res, sweeps
