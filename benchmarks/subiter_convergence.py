@@ -14,7 +14,8 @@ max|∇·u| and by the L2 norm of ∇·u, and at the end their geometric means a
 worst values, the wall time and the means of C_V, C_H, C_M over the steps
 run (the cycle means for a whole cycle).  Each ``--variant`` repeats the
 same steps from the same state with further overrides, in the same process
-(timings comparable on a noisy machine); per variant one warm-up step
+(timings comparable on a noisy machine; with ``--interleave`` the variants
+advance step by step in turn, which spreads a changing load over all); per variant one warm-up step
 (compilation, undone) precedes the timed steps.  With FAS multigrid
 (``multigrid_levels``) a sub-iteration is one cycle, and the summary adds
 the levels and the nominal cost of a cycle in fine-grid residual
@@ -79,6 +80,39 @@ def _run(setup, s, state, settings, n, quiet, history):
     return np.array(rows, dtype=float), np.array(coef), wall, hist
 
 
+def _run_interleaved(setup, s, state, variants, n, quiet, no_warmup):
+    """The variants' ``n`` steps in turn, step by step, each continuing its
+    own state; per variant as :func:`_run` (no histories)."""
+    if not no_warmup:
+        for _, st in variants:
+            s.load_state(state)
+            s.settings = dataclasses.replace(st, max_subiterations=2)
+            s.step()
+    states = [state] * len(variants)
+    rows = [[] for _ in variants]
+    coef = [[] for _ in variants]
+    wall = [0.0] * len(variants)
+    for _ in range(n):
+        for v, (name, st) in enumerate(variants):
+            s.load_state(states[v])
+            s.settings = st
+            t0 = time.perf_counter()
+            info = s.step()
+            F, M = s.loads()
+            wall[v] += time.perf_counter() - t0
+            states[v] = s.state()
+            cv, ch, cm = setup.coefficients(s.t, F, M)
+            coef[v].append((cv, ch, cm))
+            rate = (info.res / info.res0) ** (1.0 / max(info.n_sub, 1))
+            rows[v].append((info.n_sub, info.res / info.res0, info.div / info.div0,
+                            info.div_l2 / info.div_l2_0, info.converged, rate))
+            if not quiet:
+                print(f"{name}: step {info.step:4d} n_sub {info.n_sub:3d} "
+                      f"res {info.res / info.res0:.2e} conv {int(info.converged)} "
+                      f"CV {cv:+.4f} CH {ch:+.4f} CM {cm:+.4f}", flush=True)
+    return [(np.array(r, dtype=float), np.array(c), w, []) for r, c, w in zip(rows, coef, wall)]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", default="cases/hoverfly.toml")
@@ -99,6 +133,10 @@ def main() -> None:
     ap.add_argument("--restart", help="start from this run file's checkpoint (same case "
                     "and level)")
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--interleave", action="store_true",
+                    help="run the variants step by step in turn (each from its own state), so "
+                    "that a changing machine load spreads over all of them; timings then "
+                    "compare better")
     a = ap.parse_args()
     case = load_case(a.case)
     setup = make_setup(case, a.level)
@@ -123,13 +161,19 @@ def main() -> None:
     print(f"level {a.level} cells {s.shape} dt {s.dt:.4g} from step {s.step_count} "
           f"settings {base}")
     summary, hists = [], {}
-    for name, st in variants:
-        if not a.no_warmup:
-            s.load_state(state)
-            s.settings = dataclasses.replace(st, max_subiterations=2)
-            s.step()
-        print(f"--- {name}: {st}", flush=True)
-        r, c, wall, hist = _run(setup, s, state, st, n, a.quiet, bool(a.history))
+    if a.interleave:
+        results = _run_interleaved(setup, s, state, variants, n, a.quiet, a.no_warmup)
+    else:
+        results = []
+        for name, st in variants:
+            if not a.no_warmup:
+                s.load_state(state)
+                s.settings = dataclasses.replace(st, max_subiterations=2)
+                s.step()
+            print(f"--- {name}: {st}", flush=True)
+            results.append(_run(setup, s, state, st, n, a.quiet, bool(a.history)))
+    for (name, st), (r, c, wall, hist) in zip(variants, results):
+        s.settings = st
         for m, h in enumerate(hist):
             hists[f"{name}|step{m}"] = h
         nsub = r[:, 0].sum()

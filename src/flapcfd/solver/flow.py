@@ -503,7 +503,8 @@ class FlowSolver:
         self._qprev = np.zeros((ni, nj, nk, 4))
         self._src = np.zeros((ni, nj, nk, 4) if source is not None else (1, 1, 1, 4))
         self._has_src = source is not None
-        self._mg: Any = None  # the FAS levels (flapcfd.solver.multigrid), made on first use
+        #: the FAS levels (flapcfd.solver.multigrid) per multigrid_levels, made on first use
+        self._mg: dict[int, Multigrid] = {}
         self._div_partial = np.zeros(ni)
         self._sq_partial = np.zeros(ni)
         self._divsq_partial = np.zeros(ni)
@@ -879,9 +880,9 @@ class FlowSolver:
         n = self.settings.multigrid_levels
         if n < 2:
             return None
-        if self._mg is None or self._mg.requested != n:
-            self._mg = Multigrid(self, n)
-        return self._mg
+        if n not in self._mg:
+            self._mg[n] = Multigrid(self, n)
+        return self._mg[n]
 
     def spatial_residual(self, t: float | None = None) -> Array:
         """The spatial operator R(q) (face fluxes, frame term and any given
