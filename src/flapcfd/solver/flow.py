@@ -358,7 +358,8 @@ class StepInfo:
     ``res0``/``res`` and ``div0``/``div`` are the residual norm and max|∇·u|
     at the first and at the last sub-iteration, ``div_l2_0``/``div_l2`` the
     volume-weighted L2 norm of ∇·u; ``n_sub`` the number of LU-SGS updates
-    done; ``converged`` whether the step met the settings' convergence test.
+    done (of FAS cycles with ``multigrid_levels``, of GMRES iterations with
+    ``"gmres"``); ``converged`` whether the step met the settings' convergence test.
     ``div_span_0``/``div_span``: the L2 ∇·u over the span cells, with
     ``divergence_region = "span"`` (else NaN).
     """
