@@ -1090,9 +1090,9 @@ class FlowSolver:
         calm = 0  # consecutive sub-iterations with the loads within tolerance
         self._line_age = -1
         mg = self.multigrid()
-        if mg is not None:
-            mg.start_step(t_new)
         with self._threads():
+            if mg is not None:
+                mg.start_step(t_new)
             for m in range(st.max_subiterations + 1):
                 res, div, dl = self.residual()
                 if self.sub_history is not None:
