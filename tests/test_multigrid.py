@@ -173,3 +173,17 @@ def test_fas_converges_a_smoke_step_like_lusgs_in_fewer_cycles(smoke):
         out[name] = (info.n_sub, np.concatenate(s.loads()))
     np.testing.assert_allclose(out["fas"][1], out["lusgs"][1], rtol=0, atol=1e-6)
     assert out["fas"][0] < out["lusgs"][0], {k: v[0] for k, v in out.items()}
+
+
+def test_coarse_levels_follow_a_changed_motion(tiny, hoverfly_case):
+    mg = tiny.multigrid()
+    mg.start_step(0.3)
+    c = mg.levels[1]
+    V = c._V.copy()
+    tiny.motion_changed()
+    assert c._frame_time is None
+    other = FlappingKinematics.from_case(hoverfly_case)
+    tiny.motion = other
+    mg.start_step(0.3)
+    assert c.motion is other and c._frame_time == 0.3
+    np.testing.assert_allclose(c._V, V)

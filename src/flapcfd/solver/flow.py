@@ -431,6 +431,10 @@ class FlowSolver:
         equation, evaluated at the cell centroids (manufactured solutions).
     freestream : (p, u, v, w), optional
         Far-field state; still air (zeros) by default.
+    metrics : Metrics, optional
+        The grid's metrics, when not those of the bilinear faces of
+        ``grid_nodes`` (the agglomerated metrics of a FAS coarse level,
+        :func:`flapcfd.solver.multigrid.agglomerate_metrics`).
 
     Notes
     -----
@@ -796,8 +800,12 @@ class FlowSolver:
     def motion_changed(self) -> None:
         """Forget the frame state computed for the current time: the motion
         was changed at this time (a free body released), so the next
-        evaluation recomputes the grid fluxes and boundary values."""
+        evaluation recomputes the grid fluxes and boundary values (on the
+        FAS coarse levels too)."""
         self._frame_time = None
+        for mg in self._mg.values():
+            for c in mg.levels[1:]:
+                c._frame_time = None
 
     def _set_frame(self, t: float) -> None:
         """Frame motion, grid fluxes, Dirichlet ghosts and sources at time t."""

@@ -216,8 +216,12 @@ class Multigrid:
         """Frame at t, the fine settings and the restricted time levels on
         every coarse level (at the start of a physical step)."""
         cst = coarse_settings(self.levels[0].settings)
+        fine = self.levels[0]
         for f, c, tr in zip(self.levels[:-1], self.levels[1:], self.transfers):
             c.settings = cst
+            if c.motion is not fine.motion:  # the fine solver's motion was replaced
+                c.motion = fine.motion
+                c._frame_time = None
             c._set_frame(t)
             ii, jj, kk = tr.idx
             restrict_cells(f._qn, f._vol, ii, jj, kk, c._vol, c._qn)
