@@ -31,6 +31,7 @@ import numpy.typing as npt
 
 from flapcfd import kernels as kn
 from flapcfd.mesh.metrics import Metrics, compute_metrics
+from flapcfd.solver.multigrid import Multigrid
 from flapcfd.threads import resolve as resolve_threads
 from flapcfd.threads import using as using_threads
 from flapcfd.wing.kinematics import Motion
@@ -62,6 +63,11 @@ SWEEPS: dict[str, Callable[..., None]] = {
 #: Jacobian-free Newton–Krylov (GMRES right-preconditioned by one sweep of
 #: ``preconditioner``)
 RELAXATIONS = ("lusgs", "iline", "gmres")
+#: the smoothers of the FAS multigrid (``SolverSettings.multigrid_levels``)
+MG_SMOOTHERS = ("lusgs", "iline")
+#: its cycles and prolongations (``mg_cycle``, ``mg_prolong``)
+MG_CYCLES = ("V", "W")
+MG_PROLONGATIONS = ("injection", "trilinear")
 #: span blocks of the kblocks orderings
 KBLOCKS = 2
 #: sub-iteration convergence tests (``SolverSettings.convergence``): the
@@ -196,6 +202,30 @@ class SolverSettings:
         sub-iterations (1: every one; larger keeps the factorisation of an
         earlier iterate, refreshed at least at the first sub-iteration of
         every step).
+    multigrid_levels : int
+        FAS geometric multigrid in pseudo time (docs/solver.md, "Multigrid
+        in pseudo time (FAS)"; :mod:`flapcfd.solver.multigrid`): 0 or 1
+        (the default): off; n ≥ 2: up to n grid levels (the fine one
+        included; fewer where a direction of the node-subsampled coarse
+        grids would drop below 3 cells).  Then every sub-iteration is one
+        FAS cycle whose smoother is ``relaxation`` (``"lusgs"`` or
+        ``"iline"``; not ``"gmres"``).
+    mg_pre, mg_post : int
+        With multigrid: smoothing sweeps before the restriction and after
+        the prolongation on every level but the coarsest (at least one of
+        the two positive).
+    mg_coarse : int
+        With multigrid: sweeps on the coarsest level.
+    mg_cycle : str
+        With multigrid: ``"V"`` (one visit of the next coarser level per
+        cycle) or ``"W"`` (two).
+    mg_prolong : str
+        With multigrid: the prolongation of the coarse correction,
+        ``"injection"`` (the parent's value) or ``"trilinear"``
+        (tensor-product linear interpolation between the coarse cell
+        centres in index coordinates, periodic in j).
+    mg_damping : float
+        With multigrid: factor in (0, 2] on the prolonged correction.
     """
 
     beta: float = 10.0
@@ -221,6 +251,13 @@ class SolverSettings:
     krylov_dim: int = 20
     krylov_tol: float = 0.05
     sheet_lines: bool = False
+    multigrid_levels: int = 0
+    mg_pre: int = 1
+    mg_post: int = 1
+    mg_coarse: int = 2
+    mg_cycle: str = "V"
+    mg_prolong: str = "trilinear"
+    mg_damping: float = 1.0
 
     def __post_init__(self) -> None:
         if not self.beta > 0:
@@ -264,6 +301,23 @@ class SolverSettings:
             raise ValueError(f"line_refactor must be >= 1, got {self.line_refactor}")
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0, got {self.threads}")
+        if self.multigrid_levels < 0:
+            raise ValueError(f"multigrid_levels must be >= 0, got {self.multigrid_levels}")
+        if self.multigrid_levels > 1 and self.relaxation not in MG_SMOOTHERS:
+            raise ValueError(f"multigrid_levels > 1 needs relaxation in {MG_SMOOTHERS} (the "
+                             f"smoother of the FAS cycle), got {self.relaxation!r}")
+        if self.mg_pre < 0 or self.mg_post < 0 or self.mg_pre + self.mg_post < 1:
+            raise ValueError(f"mg_pre and mg_post must be >= 0 and not both 0, got "
+                             f"{self.mg_pre}, {self.mg_post}")
+        if self.mg_coarse < 1:
+            raise ValueError(f"mg_coarse must be >= 1, got {self.mg_coarse}")
+        if self.mg_cycle not in MG_CYCLES:
+            raise ValueError(f"mg_cycle must be one of {MG_CYCLES}, got {self.mg_cycle!r}")
+        if self.mg_prolong not in MG_PROLONGATIONS:
+            raise ValueError(f"mg_prolong must be one of {MG_PROLONGATIONS}, got "
+                             f"{self.mg_prolong!r}")
+        if not 0 < self.mg_damping <= 2:
+            raise ValueError(f"mg_damping must lie in (0, 2], got {self.mg_damping}")
 
     @property
     def div_drop(self) -> float:
@@ -284,7 +338,8 @@ class SolverSettings:
 
 #: The settings a case file's ``[cfd]`` table holds (docs/case-files.md).
 CASE_KEYS = ("beta", "max_subiterations", "residual_drop", "convergence", "divergence_drop",
-             "divergence_region", "loads_tolerance", "loads_window")
+             "divergence_region", "loads_tolerance", "loads_window", "multigrid_levels",
+             "mg_pre", "mg_post", "mg_coarse", "mg_cycle", "mg_prolong", "mg_damping")
 
 
 def _loads_within(loads: Array, before: Array, tol: float) -> bool:
@@ -303,7 +358,8 @@ class StepInfo:
     ``res0``/``res`` and ``div0``/``div`` are the residual norm and max|∇·u|
     at the first and at the last sub-iteration, ``div_l2_0``/``div_l2`` the
     volume-weighted L2 norm of ∇·u; ``n_sub`` the number of LU-SGS updates
-    done; ``converged`` whether the step met the settings' convergence test.
+    done (of FAS cycles with ``multigrid_levels``, of GMRES iterations with
+    ``"gmres"``); ``converged`` whether the step met the settings' convergence test.
     ``div_span_0``/``div_span``: the L2 ∇·u over the span cells, with
     ``divergence_region = "span"`` (else NaN).
     """
@@ -375,6 +431,10 @@ class FlowSolver:
         equation, evaluated at the cell centroids (manufactured solutions).
     freestream : (p, u, v, w), optional
         Far-field state; still air (zeros) by default.
+    metrics : Metrics, optional
+        The grid's metrics, when not those of the bilinear faces of
+        ``grid_nodes`` (the agglomerated metrics of a FAS coarse level,
+        :func:`flapcfd.solver.multigrid.agglomerate_metrics`).
 
     Notes
     -----
@@ -398,6 +458,7 @@ class FlowSolver:
         dirichlet: PointFunction | None = None,
         source: PointFunction | None = None,
         freestream: npt.ArrayLike | None = None,
+        metrics: Metrics | None = None,
     ) -> None:
         if hasattr(grid_nodes, "nodes"):
             if k_wall is None:
@@ -416,7 +477,12 @@ class FlowSolver:
         self.steady = math.isinf(dt)
         self.t = 0.0
         self.step_count = 0
-        self.metrics = m = compute_metrics(nodes)
+        self.metrics = m = compute_metrics(nodes) if metrics is None else metrics
+        if m.vol.shape != tuple(n - 1 for n in nodes.shape[:3]):
+            raise ValueError(f"metrics of cells {m.vol.shape} do not fit nodes {nodes.shape}")
+        self._nodes = nodes
+        self._k_wall = None if k_wall is None else (int(k_wall[0]), int(k_wall[1]))
+        self._boundaries = dict(boundaries or OH_BOUNDARIES)
         self.shape = ni, nj, nk = m.vol.shape
         self._dirichlet = dirichlet
         self._source = source
@@ -441,6 +507,9 @@ class FlowSolver:
         self._qnm1 = np.zeros((ni, nj, nk, 4))
         self._qprev = np.zeros((ni, nj, nk, 4))
         self._src = np.zeros((ni, nj, nk, 4) if source is not None else (1, 1, 1, 4))
+        self._has_src = source is not None
+        #: the FAS levels (flapcfd.solver.multigrid) per multigrid_levels, made on first use
+        self._mg: dict[int, Multigrid] = {}
         self._div_partial = np.zeros(ni)
         self._sq_partial = np.zeros(ni)
         self._divsq_partial = np.zeros(ni)
@@ -731,8 +800,12 @@ class FlowSolver:
     def motion_changed(self) -> None:
         """Forget the frame state computed for the current time: the motion
         was changed at this time (a free body released), so the next
-        evaluation recomputes the grid fluxes and boundary values."""
+        evaluation recomputes the grid fluxes and boundary values (on the
+        FAS coarse levels too)."""
         self._frame_time = None
+        for mg in self._mg.values():
+            for c in mg.levels[1:]:
+                c._frame_time = None
 
     def _set_frame(self, t: float) -> None:
         """Frame motion, grid fluxes, Dirichlet ghosts and sources at time t."""
@@ -792,7 +865,7 @@ class FlowSolver:
         rdt = 0.0 if self.steady else 1.0 / self.dt
         span = self._needs_span_norms()
         w = self.span_weight() if span else self._no_weight
-        kn.add_sources(q, self._qn, self._qnm1, self._vol, self._src, self._source is not None,
+        kn.add_sources(q, self._qn, self._qnm1, self._vol, self._src, self._has_src,
                        self._Om, rdt, li, lj, lk, 1.0 / st.cfl, st.beta, self._res, self._diag,
                        self._sq_partial, self._div_partial, self._divsq_partial, w, span,
                        self._wsq_partial, self._wdivsq_partial)
@@ -800,6 +873,25 @@ class FlowSolver:
         return (math.sqrt(self._sq_partial.sum() / self._vol_total),
                 float(self._div_partial.max()),
                 math.sqrt(self._divsq_partial.sum() / self._vol_total))
+
+    def _enable_forcing(self) -> None:
+        """Give the cell-integrated source slot a full array (zeros) for a
+        forcing set from outside (the FAS coarse levels); it stays
+        subtracted from R* until ``_has_src`` is cleared."""
+        if self._src.shape[:3] != self.shape:
+            self._src = np.zeros(self.shape + (4,))
+        self._has_src = True
+
+    def multigrid(self) -> Any:
+        """The FAS levels (:class:`flapcfd.solver.multigrid.Multigrid`) of
+        the settings' ``multigrid_levels``, made on first use (None with
+        multigrid off)."""
+        n = self.settings.multigrid_levels
+        if n < 2:
+            return None
+        if n not in self._mg:
+            self._mg[n] = Multigrid(self, n)
+        return self._mg[n]
 
     def spatial_residual(self, t: float | None = None) -> Array:
         """The spatial operator R(q) (face fluxes, frame term and any given
@@ -1005,7 +1097,10 @@ class FlowSolver:
         loads_prev: Array | None = None
         calm = 0  # consecutive sub-iterations with the loads within tolerance
         self._line_age = -1
+        mg = self.multigrid()
         with self._threads():
+            if mg is not None:
+                mg.start_step(t_new)
             for m in range(st.max_subiterations + 1):
                 res, div, dl = self.residual()
                 if self.sub_history is not None:
@@ -1038,6 +1133,10 @@ class FlowSolver:
                     break
                 if st.relaxation == "gmres":
                     n_sub += self._newton_krylov_update(st.max_subiterations - n_sub)
+                    continue
+                if mg is not None:
+                    mg.cycle()
+                    n_sub += 1
                     continue
                 self._sweep()
                 n_sub += 1
