@@ -86,7 +86,7 @@ def test_transfers_of_constants_and_of_the_residual_sum(tiny):
     ii, jj, kk = tr.idx
     q0 = np.array([0.3, -1.2, 2.5, 0.7])
     f._q[...] = q0
-    kn.restrict_state(f._q, f._vol, ii, jj, kk, c._vol, c._q)
+    kn.restrict_mean(f._q, kn.PAD, f._vol, ii, jj, kk, c._vol, c._q, kn.PAD)
     np.testing.assert_allclose(c._q[P:-P, P:-P, P:-P], np.broadcast_to(q0, c._qn.shape),
                                rtol=1e-14)
     rng = np.random.default_rng(3)

@@ -41,7 +41,7 @@ from .lusgs import (
     apply_update, lusgs_sweeps, lusgs_sweeps_kblocks,
     wall_block_diagonal, wall_block_matrix,
 )
-from .multigrid import fas_forcing, prolong_correction, restrict_cells, restrict_state
+from .multigrid import fas_forcing, prolong_correction, restrict_mean
 from .sources import add_sources, weighted_residual_norm
 
 __all__ = [
@@ -49,7 +49,7 @@ __all__ = [
     "ac_abs_times", "ac_eigenvalues", "ac_jac_times", "ac_outgoing_times", "add_i_fluxes",
     "add_jk_fluxes", "add_sources", "apply_update", "block_tridiag_solve", "cell_gradients",
     "cell_laplacian", "face_flux", "face_visc", "fas_forcing", "prolong_correction",
-    "restrict_cells", "restrict_state",
+    "restrict_mean",
     "fill_ghost_gradients", "fill_ghosts", "first_nonfinite", "iline_factor",
     "iline_sweeps_kblocks", "jline_sheet_relax", "lusgs_sweeps", "lusgs_sweeps_kblocks",
     "wall_block_diagonal", "wall_block_matrix", "wall_flux", "wall_loads", "wall_pressure",

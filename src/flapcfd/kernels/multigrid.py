@@ -22,9 +22,11 @@ from .flux import PAD
 
 
 @kernel(parallel=True)
-def restrict_state(qf, volf, ni_, nj_, nk_, volc, qc):
-    """qc (padded, coarse) = the volume-weighted mean of the children of
-    qf (padded, fine) in every coarse cell."""
+def restrict_mean(af, fo, volf, ni_, nj_, nk_, volc, ac, co):
+    """ac (coarse) = the volume-weighted mean of the children of af (fine)
+    in every coarse cell, for 4 components; ``fo`` and ``co`` are the ghost
+    offsets of the two arrays (PAD for padded states, 0 for unpadded cell
+    arrays such as the time levels of BDF2)."""
     nic, njc, nkc = volc.shape
     for I in prange(nic):
         for J in range(njc):
@@ -37,42 +39,15 @@ def restrict_state(qf, volf, ni_, nj_, nk_, volc, qc):
                     for j in range(nj_[J], nj_[J + 1]):
                         for k in range(nk_[K], nk_[K + 1]):
                             v = volf[i, j, k]
-                            a0 += v * qf[i + PAD, j + PAD, k + PAD, 0]
-                            a1 += v * qf[i + PAD, j + PAD, k + PAD, 1]
-                            a2 += v * qf[i + PAD, j + PAD, k + PAD, 2]
-                            a3 += v * qf[i + PAD, j + PAD, k + PAD, 3]
+                            a0 += v * af[i + fo, j + fo, k + fo, 0]
+                            a1 += v * af[i + fo, j + fo, k + fo, 1]
+                            a2 += v * af[i + fo, j + fo, k + fo, 2]
+                            a3 += v * af[i + fo, j + fo, k + fo, 3]
                 r = 1.0 / volc[I, J, K]
-                qc[I + PAD, J + PAD, K + PAD, 0] = a0 * r
-                qc[I + PAD, J + PAD, K + PAD, 1] = a1 * r
-                qc[I + PAD, J + PAD, K + PAD, 2] = a2 * r
-                qc[I + PAD, J + PAD, K + PAD, 3] = a3 * r
-
-
-@kernel(parallel=True)
-def restrict_cells(af, volf, ni_, nj_, nk_, volc, ac):
-    """ac (coarse cells, 4) = the volume-weighted mean of the children of af
-    (fine cells, 4), unpadded (the time levels of BDF2)."""
-    nic, njc, nkc = volc.shape
-    for I in prange(nic):
-        for J in range(njc):
-            for K in range(nkc):
-                a0 = 0.0
-                a1 = 0.0
-                a2 = 0.0
-                a3 = 0.0
-                for i in range(ni_[I], ni_[I + 1]):
-                    for j in range(nj_[J], nj_[J + 1]):
-                        for k in range(nk_[K], nk_[K + 1]):
-                            v = volf[i, j, k]
-                            a0 += v * af[i, j, k, 0]
-                            a1 += v * af[i, j, k, 1]
-                            a2 += v * af[i, j, k, 2]
-                            a3 += v * af[i, j, k, 3]
-                r = 1.0 / volc[I, J, K]
-                ac[I, J, K, 0] = a0 * r
-                ac[I, J, K, 1] = a1 * r
-                ac[I, J, K, 2] = a2 * r
-                ac[I, J, K, 3] = a3 * r
+                ac[I + co, J + co, K + co, 0] = a0 * r
+                ac[I + co, J + co, K + co, 1] = a1 * r
+                ac[I + co, J + co, K + co, 2] = a2 * r
+                ac[I + co, J + co, K + co, 3] = a3 * r
 
 
 @kernel(parallel=True)

@@ -24,9 +24,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from flapcfd.kernels.multigrid import (
-    fas_forcing, prolong_correction, restrict_cells, restrict_state,
-)
+from flapcfd.kernels.flux import PAD
+from flapcfd.kernels.multigrid import fas_forcing, prolong_correction, restrict_mean
 from flapcfd.mesh.metrics import Metrics
 
 __all__ = ["coarse_indices", "level_indices", "agglomerate_metrics", "prolongation_table",
@@ -224,8 +223,8 @@ class Multigrid:
                 c._frame_time = None
             c._set_frame(t)
             ii, jj, kk = tr.idx
-            restrict_cells(f._qn, f._vol, ii, jj, kk, c._vol, c._qn)
-            restrict_cells(f._qnm1, f._vol, ii, jj, kk, c._vol, c._qnm1)
+            restrict_mean(f._qn, 0, f._vol, ii, jj, kk, c._vol, c._qn, 0)
+            restrict_mean(f._qnm1, 0, f._vol, ii, jj, kk, c._vol, c._qnm1, 0)
             c._line_age = -1
 
     def cycle(self, level: int = 0, fresh: bool = True) -> None:
@@ -247,7 +246,7 @@ class Multigrid:
             s.residual()
         c, tr = self.levels[level + 1], self.transfers[level]
         ii, jj, kk = tr.idx
-        restrict_state(s._q, s._vol, ii, jj, kk, c._vol, c._q)
+        restrict_mean(s._q, PAD, s._vol, ii, jj, kk, c._vol, c._q, PAD)
         tr.q0[...] = c._q
         c._has_src = False
         c.residual()
