@@ -75,6 +75,29 @@ def _sensitivity(level: str) -> tuple[Job, ...]:
                      level, keys) for tag, keys in variants)
 
 
+#: The pseudo-time solver of the space/time study: FAS multigrid with the
+#: sheet lines, every step converged to a residual and L2 div(u) drop of
+#: 1e-3 (docs/solver.md), so that the iteration error stays far below the
+#: grid's and the time step's.
+CONVERGED = {"multigrid_levels": 4, "mg_pre": 2, "mg_post": 2, "sheet_lines": True,
+             "residual_drop": 1e-3, "max_subiterations": 80}
+
+
+def _converged_hover(level: str, spc: int, cycles: int) -> Job:
+    return Job(f"hover-{level}-spc{spc}-fas", "hover", "cases/hoverfly.toml", level,
+               {"cfd": {"steps_per_cycle": spc, **CONVERGED}}, cycles)
+
+
+#: The space/time study with converged steps: grid alone at 96 steps per
+#: beat (smoke, coarse, medium), time alone on smoke (48, 96, 192) and
+#: coarse (96, 192).
+CONVERGED_HOVER: tuple[Job, ...] = (
+    *(_converged_hover("smoke", n, 16) for n in (48, 96, 192)),
+    _converged_hover("coarse", 96, 16),
+    _converged_hover("medium", 96, 12),
+    _converged_hover("coarse", 192, 16),
+)
+
 JOBS: tuple[Job, ...] = (
     *(Job(f"pipeline3-smoke-axis{a}", "pipeline", "cases/hoverfly-3point.toml", "smoke",
           _axis(a)) for a in (0.2, 0.4, 0.3, 0.5)),
@@ -85,11 +108,10 @@ JOBS: tuple[Job, ...] = (
       for a in (0.2, 0.3, 0.4, 0.5)),
     Job("hover-coarse-spc192", "hover", "cases/hoverfly.toml", "coarse",
         {"cfd": {"steps_per_cycle": 192}}),
+    *CONVERGED_HOVER,
     *(Job(f"pipeline3-coarse-axis{a}", "pipeline", "cases/hoverfly-3point.toml", "coarse",
           _axis(a)) for a in (0.4, 0.2, 0.3, 0.5)),
     *_sensitivity("coarse"),
-    Job("hover-medium-spc96", "hover", "cases/hoverfly.toml", "medium",
-        {"cfd": {"steps_per_cycle": 96}}),
 )
 
 

@@ -252,6 +252,11 @@ CASE_SCHEMA: dict[str, Table] = {
             ),
             "mg_damping": F("float", "multigrid: factor on the prolonged correction",
                             default=1.0, lo=0, hi=2, lo_open=True),
+            "sheet_lines": F(
+                "bool", "after every sweep, one line Gauss-Seidel pass along j on the cut "
+                "cells beyond root and tip (the stiffest cells of the grid; docs/solver.md)",
+                default=False,
+            ),
         },
         optional=True,
     ),

@@ -339,7 +339,8 @@ class SolverSettings:
 #: The settings a case file's ``[cfd]`` table holds (docs/case-files.md).
 CASE_KEYS = ("beta", "max_subiterations", "residual_drop", "convergence", "divergence_drop",
              "divergence_region", "loads_tolerance", "loads_window", "multigrid_levels",
-             "mg_pre", "mg_post", "mg_coarse", "mg_cycle", "mg_prolong", "mg_damping")
+             "mg_pre", "mg_post", "mg_coarse", "mg_cycle", "mg_prolong", "mg_damping",
+             "sheet_lines")
 
 
 def _loads_within(loads: Array, before: Array, tol: float) -> bool:
