@@ -104,3 +104,17 @@ def test_extends_errors_name_both_files(tmp_path, text):
     child.write_text('[case]\nname = "child"\nextends = "child.toml"\n')
     with pytest.raises(ConfigError, match="leads back to itself"):
         load_case(child)
+
+
+def test_sheet_lines_reaches_the_solver_and_leaves_old_signatures_alone(hoverfly_case):
+    """[cfd] sheet_lines is a case key: it sets the solver's option, and at
+    its default (off) it stays out of the physics signature, so run stores
+    and checkpoints written before the key existed stay valid."""
+    from flapcfd.case import physics_signature
+    from flapcfd.solver.flow import SolverSettings
+
+    assert SolverSettings.from_case(hoverfly_case).sheet_lines is False
+    assert "sheet_lines" not in physics_signature(hoverfly_case)["cfd"]
+    on = hoverfly_case.with_values(cfd={"sheet_lines": True})
+    assert SolverSettings.from_case(on).sheet_lines is True
+    assert physics_signature(on)["cfd"]["sheet_lines"] is True

@@ -42,6 +42,7 @@ RUN_CONTROL_KEYS = frozenset({
 #: checkpoints written before the key existed stay valid.
 SIGNATURE_DEFAULTS = {
     ("wing", "r1_over_R"): 0.0,
+    ("cfd", "sheet_lines"): False,
 }
 #: Tables that never enter a CFD run's flow: the case's names, the derivs
 #: pipeline's tables, and the quasi-steady model's coefficients.
