@@ -118,3 +118,21 @@ def test_sheet_lines_reaches_the_solver_and_leaves_old_signatures_alone(hoverfly
     on = hoverfly_case.with_values(cfd={"sheet_lines": True})
     assert SolverSettings.from_case(on).sheet_lines is True
     assert physics_signature(on)["cfd"]["sheet_lines"] is True
+
+
+def test_stored_signatures_match_with_or_without_keys_at_their_defaults(hoverfly_case):
+    """A signature stored before the multigrid keys existed (no mg_* keys)
+    and one stored while they were spelled out at their defaults both match
+    today's: normalized_signature drops SIGNATURE_DEFAULTS keys at their
+    value; a key off its default still tells the flows apart."""
+    from flapcfd.case import SIGNATURE_DEFAULTS, normalized_signature, physics_signature
+
+    today = physics_signature(hoverfly_case)
+    assert "multigrid_levels" not in today["cfd"]
+    spelled = {t: dict(v) for t, v in today.items()}
+    for (t, k), v in SIGNATURE_DEFAULTS.items():
+        spelled.setdefault(t, {})[k] = v
+    assert normalized_signature(spelled) == today
+    assert normalized_signature(today) == today
+    fas = physics_signature(hoverfly_case.with_values(cfd={"multigrid_levels": 4}))
+    assert fas != today and fas["cfd"]["multigrid_levels"] == 4

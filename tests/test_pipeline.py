@@ -454,3 +454,61 @@ def test_series_handed_out_smallest_offsets_first(hoverfly_case, tmp_path):
     assert [var for var, _ in order][:8] == ["u", "w", "q", "Phi", "alpha1", "phi_bar",
                                               "alpha2", "u"]
     assert len(order) == N_SERIES - 2 and "q" not in [var for var, _ in order[14:]]
+
+
+class Approaching:
+    """The stand-in's forces reached beat by beat: every cycle mean is the
+    stand-in's value plus 0.05 * 0.8**beat, for ``max_cycles`` beats (a CFD
+    run that stopped at its cap), and it can run on while a stored run has
+    fewer beats than that."""
+
+    def __init__(self, model, max_cycles):
+        self.model = model
+        self.name, self.description = model.name, model.description
+        self.max_cycles = max_cycles
+        self.points = []
+
+    def evaluate(self, point, restart=None, progress=None, threads=0, target=None):
+        from flapcfd.results import RunResult
+
+        self.points.append(point)
+        base = self.model.evaluate(point, restart, progress)
+        tail = 0.05 * 0.8 ** np.arange(1, self.max_cycles + 1)
+        cv, ch, cm = -(base.Z + tail), base.X + tail, base.M + tail
+        return RunResult(t=np.arange(1.0, self.max_cycles + 1), CV=cv, CH=ch, CM=cm,
+                         cycle_CV=cv, cycle_CH=ch, cycle_CM=cm, periodic=False)
+
+    def can_continue(self, result):
+        return len(result.cycle_CV) < self.max_cycles
+
+    def settings(self):
+        return self.model.settings()
+
+
+def test_unsettled_series_runs_are_continued_when_the_cap_is_raised(hoverfly_case, tmp_path):
+    """Runs that ended at the cap (3 beats: responses not settled) are
+    continued, not reused, once the model may run more beats; the trim's
+    runs (no response target) are reused; a third pass continues nothing."""
+    dcase = _dcase(hoverfly_case, "[series]\nfit_order = 1")
+    model = Approaching(AnalyticAero(dcase.case), max_cycles=3)
+    out = tmp_path / "r.h5"
+    first = run_pipeline(dcase, model, out, log=_quiet)
+    n_trim = first.equilibrium.n_evaluations
+    assert first.n_continued == 0
+    assert all(set(first.series[v].n_beats.tolist()) == {3} for v in VARIABLES)
+
+    model.max_cycles, model.points = 12, []
+    second = run_pipeline(dcase, model, out, log=_quiet)
+    assert second.n_continued == N_SERIES and second.n_evaluated == N_SERIES
+    assert second.n_reused == n_trim
+    assert len(model.points) == N_SERIES
+    for v in VARIABLES:  # the equilibrium (the trim's last run) keeps its 3 beats
+        beats = second.series[v].n_beats.tolist()
+        assert beats.count(12) == len(beats) - 1 and beats.count(3) == 1
+    # more beats, smaller beat-convergence error bars
+    for name in ("Xu", "Zw", "Mq"):
+        assert second.uncertainty.parts["beats"][name] < first.uncertainty.parts["beats"][name]
+
+    model.points = []
+    third = run_pipeline(dcase, model, out, log=_quiet)
+    assert third.n_continued == 0 and third.n_evaluated == 0 and model.points == []

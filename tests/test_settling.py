@@ -7,7 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from flapcfd.settling import LimitEstimate, estimate_limit, settled, tolerance
+from flapcfd.settling import (
+    OSC_MIN_BEATS,
+    RATIO_CAP,
+    LimitEstimate,
+    estimate_limit,
+    settled,
+    tolerance,
+)
 
 
 def _bounds(seq, limit, first=3):
@@ -119,3 +126,61 @@ def test_the_measured_w_series_does_not_look_settled():
     e = estimate_limit(zw)
     assert e.value > zw[-1]
     assert e.error > 5 * abs(zw[-1] - zw[-2])
+
+
+def _damped(n, limit=1.0, amp=0.3, rho=0.9, period=9.0, phase=0.4, slow=0.0, noise=0.0,
+            seed=0):
+    k = np.arange(1, n + 1)
+    rng = np.random.default_rng(seed)
+    return (limit + amp * rho**k * np.cos(2 * np.pi * k / period + phase)
+            + slow * 0.7**k + noise * rng.standard_normal(n))
+
+
+@pytest.mark.parametrize("rho,period", [(0.8, 5.0), (0.88, 8.5), (0.93, 12.0), (0.9, 7.0)])
+def test_damped_oscillation_is_extrapolated_and_bounded(rho, period):
+    """A damped oscillation about the limit (the q series' approach): from
+    OSC_MIN_BEATS beats on the model takes it, and its limit is far closer
+    than the last value; the stated error bounds the true one."""
+    seq = _damped(30, rho=rho, period=period)
+    for n in range(OSC_MIN_BEATS, 31):
+        e = estimate_limit(seq[:n])
+        assert e.method == "oscillation", n
+        assert e.value == pytest.approx(1.0, abs=1e-9)
+        assert e.ratio == pytest.approx(rho, rel=1e-6)
+    assert _bounds(seq, 1.0, first=OSC_MIN_BEATS) == []
+
+
+def test_damped_oscillation_with_a_second_mode_and_noise_is_bounded():
+    """A slower second component (ratio 0.7) and noise of 1e-4: not the
+    model's form, so the error widens, and it still bounds the true one."""
+    for seed in range(5):
+        seq = _damped(30, rho=0.88, period=8.5, slow=0.2, noise=1e-4, seed=seed)
+        bad = [(n, e) for n, e in _bounds(seq, 1.0, first=OSC_MIN_BEATS)
+               if e.method == "oscillation"]
+        assert bad == [], seed
+        e = estimate_limit(seq)
+        assert e.method == "oscillation"
+        assert abs(e.value - 1.0) < 0.2 * abs(seq[-1] - 1.0) + 3e-4
+        assert e.error < 0.01
+
+
+def test_short_or_undamped_oscillations_are_not_modelled():
+    """Below OSC_MIN_BEATS beats, or undamped (modulus 1 > RATIO_CAP), the
+    damped-oscillation model is not used."""
+    short = _damped(OSC_MIN_BEATS - 1)
+    assert estimate_limit(short).method != "oscillation"
+    undamped = _damped(24, rho=1.0)
+    assert estimate_limit(undamped).method == "last"
+    assert RATIO_CAP < 1.0
+
+
+def test_the_measured_q_series_moment_is_modelled():
+    """M+ of the coarse q+ = -0.4 run, pitch axis 0.4 c, beats 15-30
+    (docs/pipeline.md): a slow oscillation (period about 13 beats).  The
+    old rule, a monotone window, gave 19 times the last change (0.084);
+    the oscillation model gives the limit with an error below 0.01."""
+    m = np.array([-0.0396, -0.0344, -0.0346, -0.0384, -0.0428, -0.0458, -0.0467, -0.0466,
+                  -0.0472, -0.0501, -0.0545, -0.0585, -0.0599, -0.0583, -0.0546, -0.0502])
+    e = estimate_limit(m)
+    assert e.method == "oscillation"
+    assert -0.06 < e.value < -0.04 and e.error < 0.01

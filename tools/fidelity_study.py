@@ -63,6 +63,21 @@ def _axis(a: float) -> dict[str, dict[str, Any]]:
 #: hover on coarse, the time step on coarse, the three-point pipelines on
 #: coarse (per axis, then the sensitivity), the grid series at 96 steps per
 #: beat on medium.
+#: What the coarse pipelines add to their case: series runs may take 60
+#: beats (the q series approach their limit as a slow damped oscillation,
+#: and did not settle in 30), and a response's absolute floor of 5e-4, so
+#: that a control derivative from offsets of +-4 deg has a beat-convergence
+#: error below 0.01 (2 x 5e-4 / 0.14 rad = 0.007).
+SETTLED = {"cfd": {"max_cycles": 60}, "series": {"response_atol": 5e-4}}
+
+
+def _settled(keys: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    out = {t: dict(v) for t, v in keys.items()}
+    for t, v in SETTLED.items():
+        out.setdefault(t, {}).update(v)
+    return out
+
+
 def _sensitivity(level: str) -> tuple[Job, ...]:
     """The r̂1 and flip-duration variants at the pitch axis 0.4 on ``level``."""
     variants = (
@@ -72,7 +87,8 @@ def _sensitivity(level: str) -> tuple[Job, ...]:
         ("flip-0.30", {"wing": {"pitch_axis": 0.4}, "kinematics": {"flip_fraction": 0.3}}),
     )
     return tuple(Job(f"pipeline3-{level}-axis0.4-{tag}", "pipeline", "cases/hoverfly-3point.toml",
-                     level, keys) for tag, keys in variants)
+                     level, _settled(keys) if level == "coarse" else keys)
+                 for tag, keys in variants)
 
 
 #: The pseudo-time solver of the space/time study: FAS multigrid with the
@@ -86,6 +102,11 @@ CONVERGED = {"multigrid_levels": 4, "mg_pre": 2, "mg_post": 2, "sheet_lines": Tr
 def _converged_hover(level: str, spc: int, cycles: int) -> Job:
     return Job(f"hover-{level}-spc{spc}-fas", "hover", "cases/hoverfly.toml", level,
                {"cfd": {"steps_per_cycle": spc, **CONVERGED}}, cycles)
+
+
+def _pipeline3_coarse(a: float) -> Job:
+    return Job(f"pipeline3-coarse-axis{a}", "pipeline", "cases/hoverfly-3point.toml", "coarse",
+               _settled(_axis(a)))
 
 
 #: The space/time study with converged steps: grid alone at 96 steps per
@@ -108,9 +129,12 @@ JOBS: tuple[Job, ...] = (
       for a in (0.2, 0.3, 0.4, 0.5)),
     Job("hover-coarse-spc192", "hover", "cases/hoverfly.toml", "coarse",
         {"cfd": {"steps_per_cycle": 192}}),
-    *CONVERGED_HOVER,
-    *(Job(f"pipeline3-coarse-axis{a}", "pipeline", "cases/hoverfly-3point.toml", "coarse",
-          _axis(a)) for a in (0.4, 0.2, 0.3, 0.5)),
+    *CONVERGED_HOVER[:3],
+    _pipeline3_coarse(0.4),
+    *CONVERGED_HOVER[3:5],
+    _pipeline3_coarse(0.2),
+    *CONVERGED_HOVER[5:],
+    *(_pipeline3_coarse(a) for a in (0.3, 0.5)),
     *_sensitivity("coarse"),
 )
 

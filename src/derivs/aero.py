@@ -73,6 +73,12 @@ class AeroModel(Protocol):
     :meth:`settings` returns what fixes the model's answers
     besides the point (level, solver settings, parameters),
     JSON-serialisable: runs stored under other settings are never reused.
+    Optionally, ``can_continue(result) -> bool`` says whether a stored
+    result can be run for more beats (the CFD's below the case's
+    ``[cfd] max_cycles``): the pipeline then continues a series run whose
+    response has not settled instead of reusing it
+    (:class:`derivs.pipeline.Evaluator`).  Without it, stored results are
+    final.
     """
 
     name: str
@@ -341,6 +347,12 @@ class CFDAero:
                 "finished so far stay in the results file. What can help: a smaller time "
                 "step ([cfd] steps_per_cycle) or a finer grid level (both need another "
                 "--out), or a smaller [series] step if this is a series point") from None
+
+    def can_continue(self, result: RunResult) -> bool:
+        """Whether a stored run of this model may run more beats: it has
+        fewer cycles than the case's ``[cfd] max_cycles`` (the pipeline
+        continues it from its run file's checkpoint)."""
+        return len(result.cycle_CV) < int(self.case["cfd"]["max_cycles"])
 
     def settings(self) -> dict[str, Any]:
         """What identifies every run besides its point: the case's

@@ -30,7 +30,7 @@ from typing import Any
 
 from flapcfd.case import Case
 from flapcfd.results import RunResult
-from flapcfd.settling import ResponseTarget
+from flapcfd.settling import ResponseTarget, settled
 
 from derivs._version import summary_header
 from derivs.aero import AeroModel
@@ -131,16 +131,33 @@ class Progress:
 
 class Evaluator:
     """Evaluates batches of points, taking finished ones from the store and
-    saving every new one there as soon as it finishes."""
+    saving every new one there as soon as it finishes.
+
+    A stored series run whose response has not settled to the batch's
+    ``target`` is continued instead of reused where ``can_continue`` (the
+    model's :meth:`derivs.aero.CFDAero.can_continue`) says it may run more
+    beats: so raising ``[cfd] max_cycles`` or tightening the ``[series]``
+    response tolerances and running the pipeline again continues exactly
+    the runs that need it, from their own checkpoints."""
 
     def __init__(self, store: RunStore, executor: SerialExecutor | MPIExecutor,
-                 progress: Progress) -> None:
+                 progress: Progress,
+                 can_continue: Callable[[RunResult], bool] | None = None) -> None:
         self.store = store
         self.executor = executor
         self.progress = progress
+        self.can_continue = can_continue
         self.results: dict[str, RunResult] = {}
         self.n_evaluated = 0
         self.n_reused = 0
+        self.n_continued = 0
+
+    def _wants_more(self, result: RunResult, target: ResponseTarget | None) -> bool:
+        if target is None or self.can_continue is None or not self.can_continue(result):
+            return False
+        limits = run_limits(result)
+        return not settled([limits[f] for f in ("X", "Z", "M")], target.reference, target.rtol,
+                           target.atol)
 
     def __call__(self, points: Sequence[EvalPoint], labels: Sequence[str] | None = None,
                  target: ResponseTarget | None = None) -> list[RunResult]:
@@ -154,7 +171,11 @@ class Evaluator:
             if key in self.results or any(p.key() == key for p, _ in pending):
                 continue
             stored = self.store.get(point)
-            if stored is not None:
+            if stored is not None and self._wants_more(stored, target):
+                self.n_continued += 1
+                pending.append((point, f"{label} (continued: not settled after "
+                                       f"{len(stored.cycle_CV)} beats)"))
+            elif stored is not None:
                 self.results[key] = stored
                 reused += 1
             else:
@@ -168,7 +189,7 @@ class Evaluator:
 
     def _done(self, point: EvalPoint, label: str, result: RunResult, wall: float,
               rank: int) -> None:
-        self.store.save(point, result, wall)
+        self.store.save(point, result, wall, replace=True)
         self.results[point.key()] = result
         self.n_evaluated += 1
         self.progress.finished(label, wall, rank)
@@ -195,6 +216,9 @@ class PipelineResult:
     analysis : LinearAnalysis
     n_evaluated, n_reused : int
         Evaluations made by this pipeline and taken from the store.
+    n_continued : int
+        Of the evaluations made, stored series runs continued for more beats
+        because their response had not settled (:class:`Evaluator`).
     uncertainty : Uncertainty or None
         The derivatives' and the modes' error bars (:mod:`derivs.uncertainty`).
     """
@@ -210,6 +234,7 @@ class PipelineResult:
     n_evaluated: int
     n_reused: int
     uncertainty: Uncertainty | None = None
+    n_continued: int = 0
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready: the linear analysis's summary plus ``equilibrium``,
@@ -229,7 +254,8 @@ class PipelineResult:
             "equilibrium": self.equilibrium.summary(),
             "derivatives": self.derivatives.summary(),
             "fits": fits,
-            "evaluations": {"evaluated": self.n_evaluated, "reused": self.n_reused},
+            "evaluations": {"evaluated": self.n_evaluated, "reused": self.n_reused,
+                            "continued": self.n_continued},
         })
         if self.uncertainty is not None:
             u = self.uncertainty.summary(self.derivatives.wingbeat_frequency_hz)
@@ -438,7 +464,8 @@ def _run(dcase: DerivsCase, model: AeroModel, out: Path,
         if store.unverified:
             log(f"[derivs] {store.unverified} stored run(s) carry no checksum (written before "
                 "checksums were recorded): reused unverified")
-        evaluate = Evaluator(store, executor, progress)
+        evaluate = Evaluator(store, executor, progress,
+                             can_continue=getattr(model, "can_continue", None))
         start, start_from = trim_start(store, requested, request, dcase.trim.start, ref.W_plus)
         log(f"[derivs] trim starts from {START_TEXT[start_from]}: {start.describe()}")
         eq = trim(evaluate, start, ref.W_plus, dcase.trim, log=lambda s: log(f"[derivs] {s}"),
@@ -478,13 +505,14 @@ def _run(dcase: DerivsCase, model: AeroModel, out: Path,
             case_name=case.name, case_source=case.source, model_name=model.name,
             out=out, equilibrium=eq, series=series, derivatives=dset,
             analysis=analyze(dset, dcase.analysis), n_evaluated=evaluate.n_evaluated,
-            n_reused=evaluate.n_reused,
+            n_reused=evaluate.n_reused, n_continued=evaluate.n_continued,
             uncertainty=derivative_uncertainty(series, dset, other,
                                                "" if compare is None else str(compare)),
         )
         with store.transaction() as f:
             write_pipeline(f, result)
-        log(f"[derivs] done: {evaluate.n_evaluated} evaluated, {evaluate.n_reused} reused; "
+        log(f"[derivs] done: {evaluate.n_evaluated} evaluated ({evaluate.n_continued} of them "
+            f"continued), {evaluate.n_reused} reused; "
             f"results in {out}")
     return result
 

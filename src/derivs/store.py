@@ -60,6 +60,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from flapcfd.case import normalized_signature
 from flapcfd.config import ConfigError
 from flapcfd.io.h5 import DamagedError, atomic_h5
 from flapcfd.results import RunResult
@@ -108,6 +109,16 @@ class StoredRun:
     session: str
     wall_s: float
     checkpoint: str | None  # absolute path of the restartable output, if any
+
+
+def _normalized(settings: dict[str, Any]) -> dict[str, Any]:
+    """Model settings with their CFD flow signature (``"flow"``, if any)
+    normalized (:func:`flapcfd.case.normalized_signature`): a key spelled
+    out at its signature default in an older file does not count."""
+    flow = settings.get("flow")
+    if isinstance(flow, dict) and all(isinstance(v, dict) for v in flow.values()):
+        return {**settings, "flow": normalized_signature(flow)}
+    return settings
 
 
 def _now() -> str:
@@ -271,8 +282,8 @@ class RunStore:
             header = read_runs_header(f)
             if header is None:
                 return
-            old_model, old = header.model, header.settings
-            if old_model != self.model_name or old != json.loads(self._settings_json):
+            old_model, old = header.model, _normalized(header.settings)
+            if old_model != self.model_name or old != _normalized(json.loads(self._settings_json)):
                 diff = sorted(k for k in set(old) | set(settings) if old.get(k) != settings.get(k))
                 raise StoreMismatchError(
                     f"{self.path}: holds runs of aerodynamic model {old_model!r} made with "
@@ -319,10 +330,13 @@ class RunStore:
         with atomic_h5(self.path, update=True) as f:
             yield f
 
-    def save(self, point: EvalPoint, result: RunResult, wall_s: float) -> StoredRun:
-        """Store a finished evaluation (immediately, crash-safe) and return its record."""
+    def save(self, point: EvalPoint, result: RunResult, wall_s: float,
+             replace: bool = False) -> StoredRun:
+        """Store a finished evaluation (immediately, crash-safe) and return its
+        record; with ``replace`` a stored run of the same point (one that
+        was continued) gives way to it."""
         key = point.key()
-        if key in self._records:
+        if key in self._records and not replace:
             raise ValueError(f"{self.path}: run {key} is stored already")
         ckpt = result.meta.get("checkpoint")
         with self.transaction() as f:

@@ -18,7 +18,8 @@ from typing import Any
 from flapcfd.config import ConfigError, Field, Table, dump_toml, parse_toml, read_toml, validate
 
 __all__ = ["Case", "Reference", "load_case", "case_from_text", "CASE_SCHEMA", "DERIVS_TABLES",
-           "RUN_CONTROL_KEYS", "SIGNATURE_DEFAULTS", "physics_signature", "signature_differences",
+           "RUN_CONTROL_KEYS", "SIGNATURE_DEFAULTS", "physics_signature", "normalized_signature",
+           "signature_differences",
            "DICKINSON_1999_LIFT", "DICKINSON_1999_DRAG"]
 
 DERIVS_TABLES = ("trim", "series", "analysis")
@@ -42,6 +43,13 @@ RUN_CONTROL_KEYS = frozenset({
 #: checkpoints written before the key existed stay valid.
 SIGNATURE_DEFAULTS = {
     ("wing", "r1_over_R"): 0.0,
+    ("cfd", "multigrid_levels"): 0,
+    ("cfd", "mg_pre"): 1,
+    ("cfd", "mg_post"): 1,
+    ("cfd", "mg_coarse"): 2,
+    ("cfd", "mg_cycle"): "V",
+    ("cfd", "mg_prolong"): "trilinear",
+    ("cfd", "mg_damping"): 1.0,
     ("cfd", "sheet_lines"): False,
 }
 #: Tables that never enter a CFD run's flow: the case's names, the derivs
@@ -403,13 +411,21 @@ def physics_signature(case: Case) -> dict[str, dict[str, Any]]:
     :data:`SIGNATURE_DEFAULTS` at its listed value is left out (it was added
     later, and that value is the flow from before).
     """
-    def kept(t: str, k: str, v: Any) -> bool:
-        if (t, k) in RUN_CONTROL_KEYS:
-            return False
-        return not ((t, k) in SIGNATURE_DEFAULTS and v == SIGNATURE_DEFAULTS[(t, k)])
+    return normalized_signature({t: {k: v for k, v in vals.items()
+                                     if (t, k) not in RUN_CONTROL_KEYS}
+                                 for t, vals in case.tables.items()
+                                 if t not in _NON_FLOW_TABLES})
 
-    return {t: {k: v for k, v in sorted(vals.items()) if kept(t, k, v)}
-            for t, vals in sorted(case.tables.items()) if t not in _NON_FLOW_TABLES}
+
+def normalized_signature(signature: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """``signature`` (a :func:`physics_signature`, perhaps one stored by an
+    earlier version) sorted, without the keys of :data:`SIGNATURE_DEFAULTS`
+    at their listed value: what a stored signature is compared by, so that
+    one written while such a key was spelled out at its default (or before
+    it existed) still matches."""
+    return {t: {k: v for k, v in sorted(vals.items())
+                if not ((t, k) in SIGNATURE_DEFAULTS and v == SIGNATURE_DEFAULTS[(t, k)])}
+            for t, vals in sorted(signature.items())}
 
 
 def signature_differences(here: dict[str, dict[str, Any]],

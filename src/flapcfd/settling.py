@@ -24,6 +24,20 @@ the changes over the window and q_i = d_{i+1}/d_i their ratios:
   ratios that start at q + s and, if they were rising, go on rising by as
   much every beat (up to :data:`RATIO_CAP`) — an approach slower than
   geometric (1/n) has rising ratios;
+- **oscillation** (from :data:`OSC_MIN_BEATS` beats on, where the
+  geometric model does not hold): a damped oscillation about the limit,
+  m_{i+2} − L = a (m_{i+1} − L) + b (m_i − L), fitted by least squares
+  to the last :data:`OSC_WINDOW` beats (the linear prediction of Prony's
+  method: m_{i+2} = a m_{i+1} + b m_i + c, L = c/(1 − a − b)).  It is
+  taken where the two roots of z² = a z + b are a complex pair of modulus
+  at most :data:`RATIO_CAP` whose period fits in the window.  Its error is
+  the larger of three standard errors of L (the fit's residuals through
+  its covariance) and twice the largest change of L when the window is
+  shortened by two and by four beats (the model's own uncertainty: a
+  slower component the model does not hold moves L with the window, and
+  the limit lies beyond the shortest window's value); the response of a body
+  pitching at constant q, whose wake is swept round the body, approaches
+  its limit this way (docs/pipeline.md);
 - **last** (otherwise): the last value.  Changes of one sign: the error is
   the tail of a geometric approach at the largest ratio seen, at least
   :data:`MAX_RATIO` and at most :data:`RATIO_CAP` (9 to 19 times the last
@@ -32,8 +46,9 @@ the changes over the window and q_i = d_{i+1}/d_i their ratios:
 
 The error is meant as a bound, not a standard deviation; the tests
 (tests/test_settling.py) check that it bounds the true error for geometric
-approaches (ratios −0.8 to 0.85), for 1/n up to beat 16, for alternating
-and for constant sequences.  No rule on a few beats bounds every sequence:
+approaches (ratios −0.8 to 0.85), for 1/n up to beat 16, for alternating,
+damped oscillating (periods 5–12 beats, moduli 0.8–0.93, with a second
+slower component and noise) and constant sequences.  No rule on a few beats bounds every sequence:
 an approach as slow as 1/√n, or 1/n far out, is underestimated.
 """
 
@@ -51,6 +66,8 @@ __all__ = [
     "RATIO_TOL",
     "RATIO_FLOOR",
     "RATIO_CAP",
+    "OSC_MIN_BEATS",
+    "OSC_WINDOW",
     "LimitEstimate",
     "ResponseTarget",
     "estimate_limit",
@@ -69,6 +86,11 @@ RATIO_FLOOR = 0.02
 #: Largest ratio the error estimates assume (a tail of at most 19 changes).
 RATIO_CAP = 0.95
 
+#: Fewest beats before the damped-oscillation model is tried.
+OSC_MIN_BEATS = 12
+#: Beats the damped-oscillation model is fitted to (the last ones).
+OSC_WINDOW = 16
+
 #: Changes below this fraction of the values' size count as zero.
 _ZERO = 1e-13
 
@@ -85,9 +107,12 @@ class LimitEstimate:
     error : float
         Estimated bound of ``|value − limit|`` (``inf`` with a single beat).
     method : str
-        ``"geometric"``, ``"last"`` or ``"constant"`` (see the module doc).
+        ``"geometric"``, ``"oscillation"``, ``"last"`` or ``"constant"``
+        (see the module doc).
     ratio : float
-        The last ratio of successive changes (``nan`` when there is none).
+        The last ratio of successive changes (``nan`` when there is none);
+        with ``"oscillation"`` the modulus of the fitted roots (the decay
+        of the oscillation per beat).
     last : float
         The last value of the sequence.
     beats : int
@@ -129,6 +154,48 @@ def _geometric_tail(d: float, q: float) -> float:
     return d * q / (1.0 - q)
 
 
+def _prony(s: np.ndarray) -> tuple[float, float, complex] | None:
+    """Fit m_{i+2} = a m_{i+1} + b m_i + c to ``s``: (L, standard error of
+    L, a root), or ``None`` where the system is singular or 1 − a − b
+    vanishes."""
+    A = np.column_stack([s[1:-1], s[:-2], np.ones(s.size - 2)])
+    rhs = s[2:]
+    try:
+        ata_inv = np.linalg.inv(A.T @ A)
+    except np.linalg.LinAlgError:
+        return None
+    a, b, c = ata_inv @ (A.T @ rhs)
+    den = 1.0 - a - b
+    if not math.isfinite(den) or abs(den) < 1e-12:
+        return None
+    L = c / den
+    r = rhs - A @ np.array([a, b, c])
+    s2 = float(r @ r) / max(rhs.size - 3, 1)
+    g = np.array([L / den, L / den, 1.0 / den])
+    var = float(g @ ata_inv @ g) * s2
+    root = complex(0.5 * a, 0.5 * math.sqrt(-(a * a + 4.0 * b))) if a * a + 4.0 * b < 0 \
+        else complex(0.5 * (a + math.copysign(math.sqrt(a * a + 4.0 * b), a)), 0.0)
+    return float(L), math.sqrt(max(var, 0.0)), root
+
+
+def _oscillation(s: np.ndarray) -> tuple[float, float, float] | None:
+    """The damped-oscillation model on the last :data:`OSC_WINDOW` beats of
+    ``s`` (at least :data:`OSC_MIN_BEATS`): (limit, error, modulus), or
+    ``None`` where it does not hold."""
+    if s.size < OSC_MIN_BEATS:
+        return None
+    k = min(s.size, OSC_WINDOW)
+    fits = [_prony(s[-m:]) for m in (k, k - 2, k - 4)]
+    if any(f is None for f in fits):
+        return None
+    L, se, root = fits[0]
+    rho, theta = abs(root), abs(math.atan2(root.imag, root.real))
+    if root.imag == 0.0 or rho > RATIO_CAP or theta * k < 2.0 * math.pi * (1.0 - 1e-9):
+        return None
+    spread = max(abs(f[0] - L) for f in fits[1:])
+    return L, max(3.0 * se, 2.0 * spread), rho
+
+
 def estimate_limit(values: Sequence[float] | np.ndarray, window: int = WINDOW,
                    max_ratio: float = MAX_RATIO, ratio_tol: float = RATIO_TOL) -> LimitEstimate:
     """Estimate the limit of a sequence of per-beat means and its error.
@@ -156,6 +223,7 @@ def estimate_limit(values: Sequence[float] | np.ndarray, window: int = WINDOW,
     if not 0.0 < max_ratio < 1.0:
         raise ValueError(f"max_ratio = {max_ratio}: must lie in (0, 1)")
     n = int(s.size)
+    full = s
     s = s[-window:]
     last = float(s[-1])
     if s.size < 2:
@@ -182,6 +250,9 @@ def estimate_limit(values: Sequence[float] | np.ndarray, window: int = WINDOW,
             lo = _geometric_tail(dl, min(qq + spread, 0.0))
         error = max(abs(hi - tail), abs(tail - lo))
         return LimitEstimate(last + tail, error, "geometric", qq, last, n)
+    osc = _oscillation(full)
+    if osc is not None:
+        return LimitEstimate(osc[0], osc[1], "oscillation", osc[2], last, n)
     if np.all(d > 0) or np.all(d < 0):
         qh = min(max(float(np.max(q)) if q.size else 0.0, max_ratio), RATIO_CAP)
         return LimitEstimate(last, abs(_geometric_tail(dl, qh)), "last", ratio, last, n)

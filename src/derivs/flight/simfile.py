@@ -186,6 +186,23 @@ def _identity(settings: FlightSettings, aero: str, level: str | None, source: So
                        "case": physics_signature(dcase.case)}, sort_keys=True, default=str)
 
 
+def _same_identity(stored: str | None, identity: str) -> bool:
+    """Whether a file's stored identity is ``identity``, its case signature
+    compared normalized (:func:`flapcfd.case.normalized_signature`)."""
+    from flapcfd.case import normalized_signature
+
+    if stored is None:
+        return False
+    try:
+        a, b = json.loads(stored), json.loads(identity)
+    except (TypeError, ValueError):
+        return False
+    for d in (a, b):
+        if isinstance(d.get("case"), dict):
+            d["case"] = normalized_signature(d["case"])
+    return a == b
+
+
 def _write(path: Path, flight: Flight, result: FlightResult | None, *, status: str,
            identity: str, aero: str, level: str | None, source: Source, case_text: str,
            linear: LinearModel) -> None:
@@ -329,7 +346,7 @@ def run_simulation(
         check_output(path, FORMAT, force=force, what="derivs simulation file")
         if path.exists() and not force:
             attrs, state, hist = _read_checkpoint(path)
-            if attrs.get("identity") != identity:
+            if not _same_identity(attrs.get("identity"), identity):
                 raise ConfigError(
                     f"{path}: holds another flight (other settings, model, level, equilibrium "
                     "or case); choose another --out, or add --force to replace it")
