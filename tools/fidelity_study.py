@@ -208,11 +208,14 @@ def run(jobs: list[Job], workdir: Path) -> int:
 
 
 def table(workdir: Path) -> None:
-    """Print the hover runs' last-beat means and their last change."""
+    """Print the hover runs' last-beat means, their last change, and the
+    periodic limit of each with its error (:func:`flapcfd.settling.estimate_limit`)."""
     from flapcfd.io.runfile import read_record
     from flapcfd.results import cycle_means
+    from flapcfd.settling import estimate_limit
 
-    print(f"{'run':28s} {'beats':>5s} {'C_V':>9s} {'C_H':>9s} {'C_M':>9s} {'change':>9s}")
+    print(f"{'run':28s} {'beats':>5s} {'C_V':>9s} {'C_H':>9s} {'C_M':>9s} {'change':>9s}   "
+          "limits (method): C_V, C_H, C_M")
     for job in JOBS:
         path = workdir / "hover" / f"{job.name}.h5"
         if job.kind != "hover" or not path.exists():
@@ -224,8 +227,11 @@ def table(workdir: Path) -> None:
             continue
         last = [m[-1] for m in means]
         change = max(abs(m[-1] - m[-2]) for m in means) if n > 1 else float("nan")
+        # from beat 2 on: the first beat from rest is the impulsive start
+        lim = [estimate_limit(m[1:] if n > 2 else m) for m in means]
+        limits = ", ".join(f"{e.value:+.4f} ± {e.error:.1e} ({e.method})" for e in lim)
         print(f"{job.name:28s} {n:5d} {last[0]:9.4f} {last[1]:+9.4f} {last[2]:+9.4f} "
-              f"{change:9.2e}")
+              f"{change:9.2e}   {limits}")
 
 
 def main(argv: list[str] | None = None) -> int:
