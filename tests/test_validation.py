@@ -23,6 +23,19 @@ def test_richardson_recovers_order_and_limit():
     assert richardson([1.0, 1.1, 1.3], 1.5) is None  # diverging
 
 
+@pytest.mark.parametrize("order", [1.0, 1.5, 2.0, 3.0])
+def test_richardson_with_two_ratios(order):
+    """smoke -> coarse -> medium refine by about 2.04 and 1.5: the order and
+    the limit of f = 1 + 0.3 h^p come back from the two ratios."""
+    h = (2.04 * 1.5, 1.5, 1.0)
+    f = [1.0 + 0.3 * x**order for x in h]
+    p, f0 = richardson(f, (2.04, 1.5))
+    assert p == pytest.approx(order, rel=1e-9) and f0 == pytest.approx(1.0, rel=1e-9)
+    assert richardson([1.0, 1.2, 1.1], (2.04, 1.5)) is None
+    # changes that fall by less than the order-0 limit (ln r1 / ln r2) match no order
+    assert richardson([1.0, 1.1, 1.16], (2.04, 1.5)) is None
+
+
 def test_dickinson_fit_values():
     CL, CD = V.dickinson_fit(np.radians([45.0]))
     assert CL[0] == pytest.approx(0.225 + 1.58 * math.sin(math.radians(2.13 * 45 - 7.2)))
