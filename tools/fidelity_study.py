@@ -3,6 +3,7 @@ queue of runs worked through one after another, resumable.
 
     python -m tools.fidelity_study run [--only NAME,...] [--list]
     python -m tools.fidelity_study table
+    python -m tools.fidelity_study space-time [--figure docs/figures/space-time.png]
 
 ``run`` works through :data:`JOBS` in order, each in its own process: a
 *hover* job is one ``flapcfd run`` of a case variant at the published
@@ -17,7 +18,10 @@ case file of this repository by the keys of its job), the run files
 
 ``table`` prints, for every hover run found, the cycle means of C_V, C_H,
 C_M of its last beat and their change over the last beat: the numbers the
-docs quote, with this command.
+docs quote, with this command.  ``space-time`` prints the space/time study
+of the converged hover runs (every step to a drop of 1e-3) as the Markdown
+of docs/validation.md: the periodic limits with their errors, the cost, and
+the Richardson estimates where the changes decrease.
 
 Start it in the background at low priority and go on working::
 
@@ -234,10 +238,135 @@ def table(workdir: Path) -> None:
               f"{change:9.2e}   {limits}")
 
 
+#: Cells of each level (smoke 12x24x20, coarse 32x48x32, medium 48x72x48):
+#: the grid's refinement ratio is the cube root of their ratio.
+LEVEL_CELLS = {"smoke": 5760, "coarse": 49152, "medium": 165888}
+#: The published balance C_V = W+ (docs/method.md).
+W_PLUS = 1.458
+
+
+def _hover_rows(workdir: Path) -> list[dict[str, Any]]:
+    """The converged hover runs found: level, steps per beat, beats, limits
+    (C_V, C_H, C_M from beat 2 on) and the solver's cost."""
+    import numpy as np
+
+    from flapcfd.io.runfile import read_record
+    from flapcfd.results import cycle_means
+    from flapcfd.settling import estimate_limit
+
+    rows = []
+    for job in CONVERGED_HOVER:
+        path = workdir / "hover" / f"{job.name}.h5"
+        if not path.exists():
+            continue
+        rec = read_record(path)
+        spc = rec.steps_per_cycle
+        means = [cycle_means(rec.history[k], spc) for k in ("CV", "CH", "CM")]
+        n = len(means[0])
+        if n < 3:
+            continue
+        h = rec.history
+        last = slice((n - 1) * spc, n * spc)  # the last complete beat
+        rows.append({
+            "job": job.name, "level": job.level, "spc": spc, "beats": n,
+            "limits": [estimate_limit(m[1:]) for m in means],
+            "n_sub": float(np.mean(h["n_sub"][last])), "n_sub_max": int(np.max(h["n_sub"][last])),
+            "converged": float(np.mean(h["converged"][last])),
+            "s_per_step": float(np.mean(h["wall_s"][last])),
+        })
+    return rows
+
+
+def space_time(workdir: Path, figure: Path | None) -> None:
+    """Print the space/time study of the converged hover runs as Markdown
+    (table, Richardson estimates) and draw ``figure``."""
+    from flapcfd.convergence import richardson
+
+    rows = _hover_rows(workdir)
+    by = {(r["level"], r["spc"]): r for r in rows}
+    print("| level | cells | steps/beat | beats | C̄_V (limit ± error) | C̄_V / W⁺ | C̄_H | C̄_M "
+          "| cycles/step (max) | steps converged | s/step |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        cv, ch, cm = r["limits"]
+        print(f"| {r['level']} | {LEVEL_CELLS[r['level']]} | {r['spc']} | {r['beats']} | "
+              f"{cv.value:.4f} ± {cv.error:.1e} | {cv.value / W_PLUS:.3f} | {ch.value:+.4f} | "
+              f"{cm.value:+.4f} | {r['n_sub']:.1f} ({r['n_sub_max']}) | "
+              f"{100 * r['converged']:.0f} % | {r['s_per_step']:.2f} |")
+    print()
+
+    def rich(label: str, keys: list[tuple[str, int]], ratio: Any) -> None:
+        if not all(k in by for k in keys):
+            print(f"- {label}: not all runs yet ({', '.join(f'{lv} {n}' for lv, n in keys)})")
+            return
+        for f, name in enumerate(("C̄_V", "C̄_H", "C̄_M")):
+            vals = [by[k]["limits"][f].value for k in keys]
+            errs = [by[k]["limits"][f].error for k in keys]
+            est = richardson(vals, ratio)
+            changes = f"{vals[1] - vals[0]:+.4f}, {vals[2] - vals[1]:+.4f}"
+            beats = max(errs)
+            if est is None:
+                print(f"- {label}, {name}: {', '.join(f'{v:+.4f}' for v in vals)}; changes "
+                      f"{changes} do not decrease monotonically: no extrapolation "
+                      f"(beat errors up to {beats:.1e})")
+            else:
+                p, f0 = est
+                print(f"- {label}, {name}: {', '.join(f'{v:+.4f}' for v in vals)}; changes "
+                      f"{changes}; observed order {p:.2f}, Richardson limit {f0:+.4f}, so the "
+                      f"finest run is off by {vals[2] - f0:+.4f} (beat errors up to {beats:.1e})")
+
+    rich("time alone, smoke (48, 96, 192 steps per beat)",
+         [("smoke", 48), ("smoke", 96), ("smoke", 192)], 2.0)
+    if ("coarse", 96) in by and ("coarse", 192) in by:
+        a, b = by[("coarse", 96)]["limits"][0].value, by[("coarse", 192)]["limits"][0].value
+        print(f"- time alone, coarse (96, 192): C̄_V {a:.4f}, {b:.4f}, change {b - a:+.4f}")
+    r1 = (LEVEL_CELLS["coarse"] / LEVEL_CELLS["smoke"]) ** (1 / 3)
+    r2 = (LEVEL_CELLS["medium"] / LEVEL_CELLS["coarse"]) ** (1 / 3)
+    rich(f"grid alone at 96 steps per beat (smoke, coarse, medium; ratios {r1:.2f}, {r2:.2f})",
+         [("smoke", 96), ("coarse", 96), ("medium", 96)], (r1, r2))
+    if figure is not None and rows:
+        _space_time_figure(rows, figure)
+        print(f"\nfigure: {figure}")
+
+
+def _space_time_figure(rows: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    for level, mark in (("smoke", "o"), ("coarse", "s"), ("medium", "^")):
+        pts = sorted((r["spc"], r["limits"][0]) for r in rows if r["level"] == level)
+        if pts:
+            ax1.errorbar([1 / n for n, _ in pts], [e.value for _, e in pts],
+                         yerr=[e.error for _, e in pts], marker=mark, label=level, capsize=3)
+    ax1.set_xlabel("time step (beats): 1 / steps per beat")
+    ax1.set_ylabel("C̄_V (periodic limit)")
+    ax1.set_xlim(left=0)
+    ax1.set_title("time alone")
+    pts = sorted((LEVEL_CELLS[r["level"]] ** (-1 / 3), r["limits"][0], r["level"])
+                 for r in rows if r["spc"] == 96)
+    if pts:
+        ax2.errorbar([h for h, _, _ in pts], [e.value for _, e, _ in pts],
+                     yerr=[e.error for _, e, _ in pts], marker="o", capsize=3)
+        for h, e, lv in pts:
+            ax2.annotate(lv, (h, e.value), textcoords="offset points", xytext=(5, 5))
+    ax2.axhline(W_PLUS, color="0.5", ls="--", label="W⁺ (the published balance)")
+    ax2.set_xlabel("grid spacing: cells^(-1/3)")
+    ax2.set_xlim(left=0)
+    ax2.set_title("grid alone, 96 steps per beat")
+    ax2.legend()
+    ax1.legend()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tools.fidelity_study", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("action", choices=("run", "table"))
+    ap.add_argument("action", choices=("run", "table", "space-time"))
+    ap.add_argument("--figure", type=Path, help="space-time: the figure to write (PNG)")
     ap.add_argument("--workdir", type=Path, default=REPO / "results" / "studies")
     ap.add_argument("--only", default="", help="comma-separated job names")
     ap.add_argument("--list", action="store_true", help="list the jobs and exit")
@@ -255,6 +384,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.action == "table":
         table(args.workdir)
+        return 0
+    if args.action == "space-time":
+        space_time(args.workdir, args.figure)
         return 0
     os.environ.setdefault("NUMBA_CACHE_DIR", str(REPO / ".numba_cache"))
     return 1 if run(jobs, args.workdir) else 0
