@@ -20,7 +20,13 @@ advance step by step in turn, which spreads a changing load over all); per varia
 (``multigrid_levels``) a sub-iteration is one cycle, and the summary adds
 the levels and the nominal cost of a cycle in fine-grid residual
 evaluations and sweeps (a LU-SGS sub-iteration: one of each).  The per-step "rate" is
-(res/res0)^(1/n_sub), the mean residual reduction per sub-iteration.
+(res/res_start)^(1/n_sub), the mean residual reduction per sub-iteration from
+the iterate the sub-iterations started from (res_start = res0, that of q^n,
+unless ``predictor = "linear"`` kept its extrapolation; the drops are always
+relative to res0).  With a predictor the summary adds the steps that tried and
+kept the extrapolation and the geometric mean of its residual over res0.
+``--reference K`` adds per variant the mean and largest |ΔC_V|, |ΔC_H|,
+|ΔC_M| per step against variant K (0: the --set run, 1: the first --variant).
 """
 
 from __future__ import annotations
@@ -49,6 +55,18 @@ def setting_value(text: str):
     return text
 
 
+def _row(info):
+    """A step's row: sub-iterations, drops of the residual, max and L2 ∇·u
+    (relative to q^n's), converged, rate per sub-iteration from the start,
+    extrapolation tried, kept, its residual over res0."""
+    start = info.res_pred if info.predicted else info.res0
+    rate = (info.res / start) ** (1.0 / max(info.n_sub, 1))
+    tried = bool(np.isfinite(info.res_pred))
+    return (info.n_sub, info.res / info.res0, info.div / info.div0,
+            info.div_l2 / info.div_l2_0, info.converged, rate, tried, info.predicted,
+            info.res_pred / info.res0 if tried else np.nan)
+
+
 def _run(setup, s, state, settings, n, quiet, history):
     """Run ``n`` steps from ``state`` with ``settings``; per-step rows,
     coefficients, the sub-iteration count and the wall time."""
@@ -65,16 +83,14 @@ def _run(setup, s, state, settings, n, quiet, history):
         F, M = s.loads()
         cv, ch, cm = setup.coefficients(s.t, F, M)
         coef.append((cv, ch, cm))
-        rate = (info.res / info.res0) ** (1.0 / max(info.n_sub, 1))
-        rows.append((info.n_sub, info.res / info.res0, info.div / info.div0,
-                     info.div_l2 / info.div_l2_0, info.converged, rate))
+        rows.append(_row(info))
         if history:
             h = np.array(s.sub_history)
             hist.append(h / h[0])
         if not quiet:
             print(f"step {info.step:4d} n_sub {info.n_sub:3d} res {info.res / info.res0:.2e} "
                   f"max-div {info.div / info.div0:.2e} L2-div {info.div_l2 / info.div_l2_0:.2e} "
-                  f"conv {int(info.converged)} rate {rate:.4f} "
+                  f"conv {int(info.converged)} rate {rows[-1][5]:.4f} "
                   f"CV {cv:+.4f} CH {ch:+.4f} CM {cm:+.4f}", flush=True)
     wall = time.perf_counter() - t0
     return np.array(rows, dtype=float), np.array(coef), wall, hist
@@ -103,9 +119,7 @@ def _run_interleaved(setup, s, state, variants, n, quiet, no_warmup):
             states[v] = s.state()
             cv, ch, cm = setup.coefficients(s.t, F, M)
             coef[v].append((cv, ch, cm))
-            rate = (info.res / info.res0) ** (1.0 / max(info.n_sub, 1))
-            rows[v].append((info.n_sub, info.res / info.res0, info.div / info.div0,
-                            info.div_l2 / info.div_l2_0, info.converged, rate))
+            rows[v].append(_row(info))
             if not quiet:
                 print(f"{name}: step {info.step:4d} n_sub {info.n_sub:3d} "
                       f"res {info.res / info.res0:.2e} conv {int(info.converged)} "
@@ -133,6 +147,9 @@ def main() -> None:
     ap.add_argument("--restart", help="start from this run file's checkpoint (same case "
                     "and level)")
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--reference", type=int, metavar="K",
+                    help="compare every variant's loads step by step with variant K (0: the "
+                    "--set run)")
     ap.add_argument("--interleave", action="store_true",
                     help="run the variants step by step in turn (each from its own state), so "
                     "that a changing machine load spreads over all of them; timings then "
@@ -194,6 +211,16 @@ def main() -> None:
                 f"{ws * r[:, 0].mean():.1f} fine sweeps/step "
                 f"({wall / n * setup.steps_per_cycle:.1f} s per cycle); "
                 f"means CV {c[:, 0].mean():.4f} CH {c[:, 1].mean():.4f} CM {c[:, 2].mean():.4f}")
+        if r[:, 6].any():
+            kept = r[:, 7] > 0
+            line += (f"; extrapolation tried {int(r[:, 6].sum())}/{n}, kept {int(kept.sum())}, "
+                     f"its res/res0 geo-mean {np.exp(np.nanmean(np.log(r[:, 8]))):.2e}")
+        if a.reference is not None:
+            dc = c - results[a.reference][1]
+            line += (f"; vs variant {a.reference}: |d mean C| "
+                     f"{np.abs(dc.mean(0)).round(5).tolist()}, |dC| per step mean "
+                     f"{np.abs(dc).mean(0).round(5).tolist()} max "
+                     f"{np.abs(dc).max(0).round(5).tolist()}")
         print(line, flush=True)
         summary.append(line)
     print("=== summary")
