@@ -20,11 +20,7 @@ advance step by step in turn, which spreads a changing load over all); per varia
 (``multigrid_levels``) a sub-iteration is one cycle, and the summary adds
 the levels and the nominal cost of a cycle in fine-grid residual
 evaluations and sweeps (a LU-SGS sub-iteration: one of each).  The per-step "rate" is
-(res/res_start)^(1/n_sub), the mean residual reduction per sub-iteration from
-the iterate the sub-iterations started from (res_start = res0, that of q^n,
-unless ``predictor = "linear"`` kept its extrapolation; the drops are always
-relative to res0).  With a predictor the summary adds the steps that tried and
-kept the extrapolation and the geometric mean of its residual over res0.
+(res/res0)^(1/n_sub), the mean residual reduction per sub-iteration.
 ``--reference K`` adds per variant the mean and largest |ΔC_V|, |ΔC_H|,
 |ΔC_M| per step against variant K (0: the --set run, 1: the first --variant).
 """
@@ -56,15 +52,11 @@ def setting_value(text: str):
 
 
 def _row(info):
-    """A step's row: sub-iterations, drops of the residual, max and L2 ∇·u
-    (relative to q^n's), converged, rate per sub-iteration from the start,
-    extrapolation tried, kept, its residual over res0."""
-    start = info.res_pred if info.predicted else info.res0
-    rate = (info.res / start) ** (1.0 / max(info.n_sub, 1))
-    tried = bool(np.isfinite(info.res_pred))
+    """A step's row: sub-iterations, drops of the residual, max and L2 ∇·u,
+    converged, rate per sub-iteration."""
+    rate = (info.res / info.res0) ** (1.0 / max(info.n_sub, 1))
     return (info.n_sub, info.res / info.res0, info.div / info.div0,
-            info.div_l2 / info.div_l2_0, info.converged, rate, tried, info.predicted,
-            info.res_pred / info.res0 if tried else np.nan)
+            info.div_l2 / info.div_l2_0, info.converged, rate)
 
 
 def _run(setup, s, state, settings, n, quiet, history):
@@ -211,10 +203,6 @@ def main() -> None:
                 f"{ws * r[:, 0].mean():.1f} fine sweeps/step "
                 f"({wall / n * setup.steps_per_cycle:.1f} s per cycle); "
                 f"means CV {c[:, 0].mean():.4f} CH {c[:, 1].mean():.4f} CM {c[:, 2].mean():.4f}")
-        if r[:, 6].any():
-            kept = r[:, 7] > 0
-            line += (f"; extrapolation tried {int(r[:, 6].sum())}/{n}, kept {int(kept.sum())}, "
-                     f"its res/res0 geo-mean {np.exp(np.nanmean(np.log(r[:, 8]))):.2e}")
         if a.reference is not None:
             dc = c - results[a.reference][1]
             line += (f"; vs variant {a.reference}: |d mean C| "

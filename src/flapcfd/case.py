@@ -51,7 +51,6 @@ SIGNATURE_DEFAULTS = {
     ("cfd", "mg_prolong"): "trilinear",
     ("cfd", "mg_damping"): 1.0,
     ("cfd", "sheet_lines"): False,
-    ("cfd", "predictor"): "none",
 }
 #: Tables that never enter a CFD run's flow: the case's names, the derivs
 #: pipeline's tables, and the quasi-steady model's coefficients.
@@ -266,12 +265,6 @@ CASE_SCHEMA: dict[str, Table] = {
                 "bool", "after every sweep, one line Gauss-Seidel pass along j on the cut "
                 "cells beyond root and tip (the stiffest cells of the grid; docs/solver.md)",
                 default=False,
-            ),
-            "predictor": F(
-                "str", "the iterate a step's sub-iterations start from: 'none': the last time "
-                "level q^n; 'linear': its extrapolation 2 q^n - q^(n-1) where its residual and "
-                "div u are not worse than q^n's (the stop stays relative to q^n's; "
-                "docs/solver.md)", default="none", choices=("none", "linear"),
             ),
         },
         optional=True,

@@ -38,7 +38,7 @@ from flapcfd.wing.kinematics import Motion
 
 __all__ = [
     "SolverSettings", "StepInfo", "FlowSolver", "SolverDivergence", "SIDES", "OH_BOUNDARIES",
-    "RELAXATIONS", "CONVERGENCE_TESTS", "DIVERGENCE_REGIONS", "PREDICTORS",
+    "RELAXATIONS", "CONVERGENCE_TESTS", "DIVERGENCE_REGIONS",
 ]
 
 Array = npt.NDArray[np.float64]
@@ -78,9 +78,6 @@ CONVERGENCE_TESTS = ("global", "span", "loads")
 #: (``SolverSettings.divergence_region``): the whole grid, or the wing's span
 #: sections only (the cells of the ``"span"`` test)
 DIVERGENCE_REGIONS = ("global", "span")
-#: the initial iterates of a step's sub-iterations (``SolverSettings.predictor``):
-#: the last time level q^n, or its linear extrapolation 2 q^n − q^{n−1}
-PREDICTORS = ("none", "linear")
 
 
 class SolverDivergence(RuntimeError):
@@ -229,19 +226,6 @@ class SolverSettings:
         centres in index coordinates, periodic in j).
     mg_damping : float
         With multigrid: factor in (0, 2] on the prolonged correction.
-    predictor : str
-        The iterate a step's sub-iterations start from, one of
-        :data:`PREDICTORS`: ``"none"`` (the default): q^n, the last time
-        level; ``"linear"``: after the residual of q^n (the reference of
-        every relative test, ``res0`` of :class:`StepInfo`), its linear
-        extrapolation 2 q^n − q^{n−1}, kept when its residual norm of the
-        convergence test is below that of q^n and its ∇·u measure of the
-        test not above it, else q^n again (docs/solver.md, "A predictor of
-        the next time level").  The stop is at the same absolute targets
-        (``residual_drop`` × the norms of q^n), so only the start changes;
-        one residual evaluation more per step (two when the extrapolation
-        is refused), not counted as a sub-iteration; no-op where q^n =
-        q^{n−1} (the impulsive start) and for a steady problem.
     """
 
     beta: float = 10.0
@@ -274,7 +258,6 @@ class SolverSettings:
     mg_cycle: str = "V"
     mg_prolong: str = "trilinear"
     mg_damping: float = 1.0
-    predictor: str = "none"
 
     def __post_init__(self) -> None:
         if not self.beta > 0:
@@ -335,8 +318,6 @@ class SolverSettings:
                              f"{self.mg_prolong!r}")
         if not 0 < self.mg_damping <= 2:
             raise ValueError(f"mg_damping must lie in (0, 2], got {self.mg_damping}")
-        if self.predictor not in PREDICTORS:
-            raise ValueError(f"predictor must be one of {PREDICTORS}, got {self.predictor!r}")
 
     @property
     def div_drop(self) -> float:
@@ -359,7 +340,7 @@ class SolverSettings:
 CASE_KEYS = ("beta", "max_subiterations", "residual_drop", "convergence", "divergence_drop",
              "divergence_region", "loads_tolerance", "loads_window", "multigrid_levels",
              "mg_pre", "mg_post", "mg_coarse", "mg_cycle", "mg_prolong", "mg_damping",
-             "sheet_lines", "predictor")
+             "sheet_lines")
 
 
 def _loads_within(loads: Array, before: Array, tol: float) -> bool:
@@ -381,11 +362,7 @@ class StepInfo:
     done (of FAS cycles with ``multigrid_levels``, of GMRES iterations with
     ``"gmres"``); ``converged`` whether the step met the settings' convergence test.
     ``div_span_0``/``div_span``: the L2 ∇·u over the span cells, with
-    ``divergence_region = "span"`` (else NaN).  With ``predictor =
-    "linear"``: ``res_pred`` the residual norm of the extrapolated iterate
-    (NaN where none was tried), ``predicted`` whether the sub-iterations
-    started from it (the reference values ``res0``, ``div0``, ... stay
-    those of q^n).
+    ``divergence_region = "span"`` (else NaN).
     """
 
     t: float
@@ -400,8 +377,6 @@ class StepInfo:
     div_l2: float = math.nan
     div_span_0: float = math.nan
     div_span: float = math.nan
-    res_pred: float = math.nan
-    predicted: bool = False
 
 
 @dataclass
@@ -532,7 +507,6 @@ class FlowSolver:
         self._qn = np.zeros((ni, nj, nk, 4))
         self._qnm1 = np.zeros((ni, nj, nk, 4))
         self._qprev = np.zeros((ni, nj, nk, 4))
-        self._qpred: Array | None = None  # q^n − q^{n−1} of the predictor, made on first use
         self._src = np.zeros((ni, nj, nk, 4) if source is not None else (1, 1, 1, 4))
         self._has_src = source is not None
         #: the FAS levels (flapcfd.solver.multigrid) per multigrid_levels, made on first use
@@ -550,13 +524,11 @@ class FlowSolver:
         self._j_periodic = int(bool((self._sides[2].codes == kn.PERIODIC).all()))
         self._frame_time: float | None = None
         #: if a list, :meth:`step` appends (residual, L2 ∇·u) of every
-        #: sub-iteration's residual evaluation (convergence histories; the
-        #: first of a step is q^n's, the predictor's evaluations are not in)
+        #: sub-iteration's residual evaluation (convergence histories)
         self.sub_history: list[tuple[float, float]] | None = None
         #: if set, :meth:`step` calls it with the solver after every
         #: sub-iteration's residual evaluation (the work array then holds R*
-        #: of the iterate and :meth:`iterate_loads` its loads; diagnostics;
-        #: as ``sub_history``, not after the predictor's evaluations)
+        #: of the iterate and :meth:`iterate_loads` its loads; diagnostics)
         self.sub_monitor: Callable[[FlowSolver], None] | None = None
         self._span_weight: Array | None = None  # made on first use ("span" test)
         self._span_vol = 0.0
@@ -1106,85 +1078,52 @@ class FlowSolver:
         qi[...] = q0 + (y @ Z[:k]).reshape(q0.shape)
         return k
 
-    def _extrapolate(self) -> bool:
-        """Set the interior iterate to 2 q^n − q^{n−1} (``predictor =
-        "linear"``), in place; False, and nothing changed, where the two
-        time levels are equal (the impulsive start: no trend to follow)."""
-        P = kn.PAD
-        if self._qpred is None:
-            self._qpred = np.zeros_like(self._qn)
-        d = self._qpred
-        np.subtract(self._qn, self._qnm1, out=d)
-        if not d.any():
-            return False
-        np.add(self._qn, d, out=self._q[P:-P, P:-P, P:-P])
-        return True
-
     def step(self) -> StepInfo:
         """Advance one physical time step (sub-iterate to convergence or to
-        ``max_subiterations``), from q^n or, with ``predictor = "linear"``,
-        from its extrapolation where that is not worse (the tests'
-        references are q^n's either way)."""
+        ``max_subiterations``)."""
         st = self.settings
         P = kn.PAD
         t_new = self.t if self.steady else self.t + self.dt
         self._set_frame(t_new)
         self._qnm1[...] = self._qprev
         self._qn[...] = self._q[P:-P, P:-P, P:-P]
-        res0 = div0 = res = div = dl0 = dl = rs0 = d0 = 0.0
-        ds0 = ds = res_pred = math.nan
+        res0 = div0 = res = div = dl0 = dl = rs0 = 0.0
+        ds0 = ds = math.nan
         n_sub = 0
-        converged = predicted = False
+        converged = False
         use_l2 = st.divergence_norm == "l2"
         div_span = st.divergence_region == "span"
         test = st.convergence
         drop, ddrop = st.residual_drop, st.div_drop
-        predict = st.predictor == "linear" and not self.steady
         loads_prev: Array | None = None
         calm = 0  # consecutive sub-iterations with the loads within tolerance
         self._line_age = -1
         mg = self.multigrid()
-
-        def norms(r: tuple[float, float, float]) -> tuple[float, ...]:
-            # residual()'s (res, max ∇·u, L2 ∇·u) with the span ∇·u and the
-            # residual norm of the test (the span one for "span")
-            return (*r, self.span_divergence() if div_span else math.nan,
-                    self.span_residual() if test == "span" else r[0])
-
-        def div_measure(n: tuple[float, ...]) -> float:
-            # the ∇·u of the test in norms() n
-            return n[3] if div_span else (n[2] if use_l2 else n[1])
-
         with self._threads():
             if mg is not None:
                 mg.start_step(t_new)
             for m in range(st.max_subiterations + 1):
-                r = self.residual()
+                res, div, dl = self.residual()
                 if self.sub_history is not None:
-                    self.sub_history.append((r[0], r[2]))
+                    self.sub_history.append((res, dl))
                 if self.sub_monitor is not None:
                     self.sub_monitor(self)
-                n = norms(r)
+                if div_span:
+                    ds = self.span_divergence()
                 if m == 0:
-                    res0, div0, dl0, ds0, rs0 = n
-                    d0 = div_measure(n)
-                    if predict and self._extrapolate():
-                        # the extrapolation, kept if neither of the test's
-                        # norms is worse than q^n's (the references stay q^n's)
-                        n = norms(self.residual())
-                        res_pred = n[0]
-                        predicted = n[4] < rs0 and div_measure(n) <= d0
-                        if not predicted:  # back to q^n, and its R* in the work array
-                            self._q[P:-P, P:-P, P:-P] = self._qn
-                            n = norms(self.residual())
-                res, div, dl, ds, rs = n
-                d = div_measure(n)
-                div_ok = d <= ddrop * d0 or d == 0.0
-                if test == "span":
-                    converged = (rs <= drop * rs0 or rs == 0.0) and div_ok
+                    res0, div0, dl0, ds0 = res, div, dl, ds
+                if div_span:
+                    d, d0 = ds, ds0
                 else:
-                    converged = (res <= drop * res0 or res == 0.0) and div_ok
-                if test == "loads":
+                    d, d0 = (dl, dl0) if use_l2 else (div, div0)
+                div_ok = d <= ddrop * d0 or d == 0.0
+                converged = (res <= drop * res0 or res == 0.0) and div_ok
+                if test == "span":
+                    rs = self.span_residual()
+                    if m == 0:
+                        rs0 = rs
+                    converged = (rs <= drop * rs0 or rs == 0.0) and div_ok
+                elif test == "loads":
                     loads = self.iterate_loads()
                     if loads_prev is not None:
                         calm = calm + 1 if _loads_within(loads, loads_prev,
@@ -1208,8 +1147,7 @@ class FlowSolver:
         self.check_finite()
         return StepInfo(t=self.t, step=self.step_count, n_sub=n_sub, res0=res0, res=res,
                         div0=div0, div=div, converged=bool(converged), div_l2_0=dl0,
-                        div_l2=dl, div_span_0=ds0, div_span=ds, res_pred=res_pred,
-                        predicted=bool(predicted))
+                        div_l2=dl, div_span_0=ds0, div_span=ds)
 
     def loads(self) -> tuple[Array, Array]:
         """Force and moment about the wing-frame origin (the hinge) that the
