@@ -23,7 +23,10 @@ pseudo-iterations/s, wall per beat (s/step × steps per beat), and the
 process's peak resident memory so far (``resource.getrusage``; levels run
 smallest first), with the load average and the numba thread count: a
 timing, never an assertion.  Each test is preceded by one warm-up step
-(undone).
+(undone).  The loads (C_V, C_H, C_M) of every step are kept, outside the
+timing: their means over the steps run are printed per test, and with
+``--reference NAME`` their differences from that test's (the accuracy a
+looser test gives up), with the largest difference of the instantaneous C_V.
 """
 
 from __future__ import annotations
@@ -65,20 +68,23 @@ def bench(setup, state, name: str, settings, steps: int) -> dict:
     s.step()  # compile or load the cache, warm up
     s.load_state(state)
     s.settings = settings
-    n_sub, conv = [], 0
+    n_sub, conv, coef = [], 0, []
     load0 = os.getloadavg()[0]
-    t0 = time.perf_counter()
+    wall = 0.0
     for _ in range(steps):
+        t0 = time.perf_counter()
         info = s.step()
+        wall += time.perf_counter() - t0
         n_sub.append(info.n_sub)
         conv += bool(info.converged)
-    wall = time.perf_counter() - t0
+        coef.append(setup.coefficients(s.t, *s.loads()))  # outside the timing
     return dict(test=name, cells=cells, steps=steps, spc=setup.steps_per_cycle,
                 sub_mean=float(np.mean(n_sub)), sub_max=int(np.max(n_sub)), conv=conv,
                 s_step=wall / steps, cell_its=cells * sum(n_sub) / wall,
                 beat=wall / steps * setup.steps_per_cycle,
                 peak_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-                load=f"{load0:.1f}–{os.getloadavg()[0]:.1f}", threads=s.threads)
+                load=f"{load0:.1f}–{os.getloadavg()[0]:.1f}", threads=s.threads,
+                coef=np.array(coef))
 
 
 def table(rows: list[dict]) -> str:
@@ -106,6 +112,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=0, help="numba threads (0: all)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME:KEY=VALUE,...",
                     help="the tests to compare (replaces the built-in list; repeatable)")
+    ap.add_argument("--reference", metavar="NAME",
+                    help="a test whose loads the others are compared with: the differences "
+                    "of the means of C_V, C_H, C_M over the steps run, and the largest "
+                    "difference of the instantaneous C_V")
     a = ap.parse_args(argv)
     levels = [x for x in a.levels.split(",") if x] + ["medium"] * a.medium
     starts = dict(x.split("=", 1) for x in a.start)
@@ -140,6 +150,17 @@ def main(argv: list[str] | None = None) -> int:
                   f"load {r['load']}", flush=True)
     print()
     print(table(rows))
+    for r in rows:
+        c = r["coef"]
+        line = (f"{r['level']} {r['test']}: means over the {len(c)} steps C_V {c[:, 0].mean():.5f} "
+                f"C_H {c[:, 1].mean():+.5f} C_M {c[:, 2].mean():+.5f}")
+        ref = next((q for q in rows if q["level"] == r["level"] and q["test"] == a.reference),
+                   None)
+        if ref is not None and ref is not r:
+            d = c.mean(axis=0) - ref["coef"].mean(axis=0)
+            line += (f"; against {a.reference}: means {d[0]:+.5f} {d[1]:+.5f} {d[2]:+.5f}, "
+                     f"largest |C_V - ref| {np.max(np.abs(c[:, 0] - ref['coef'][:, 0])):.5f}")
+        print(line)
     return 0
 
 
