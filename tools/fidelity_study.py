@@ -241,6 +241,10 @@ def table(workdir: Path) -> None:
 #: Cells of each level (smoke 12x24x20, coarse 32x48x32, medium 48x72x48):
 #: the grid's refinement ratio is the cube root of their ratio.
 LEVEL_CELLS = {"smoke": 5760, "coarse": 49152, "medium": 165888}
+#: Observed orders a Richardson extrapolation is believed for: the scheme is
+#: second order in space and time; far outside, the levels are not in the
+#: asymptotic range and an extrapolation would mean nothing.
+ORDERS = (0.5, 4.0)
 #: The published balance C_V = W+ (docs/method.md).
 W_PLUS = 1.458
 
@@ -309,6 +313,11 @@ def space_time(workdir: Path, figure: Path | None) -> None:
                 print(f"- {label}, {name}: {', '.join(f'{v:+.4f}' for v in vals)}; changes "
                       f"{changes} do not decrease monotonically: no extrapolation "
                       f"(beat errors up to {beats:.1e})")
+            elif not ORDERS[0] <= est[0] <= ORDERS[1]:
+                print(f"- {label}, {name}: {', '.join(f'{v:+.4f}' for v in vals)}; changes "
+                      f"{changes}; observed order {est[0]:.2f}, outside {ORDERS[0]}–"
+                      f"{ORDERS[1]}: not in the asymptotic range, no extrapolation (beat "
+                      f"errors up to {beats:.1e})")
             else:
                 p, f0 = est
                 print(f"- {label}, {name}: {', '.join(f'{v:+.4f}' for v in vals)}; changes "
