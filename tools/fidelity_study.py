@@ -140,6 +140,10 @@ JOBS: tuple[Job, ...] = (
     *CONVERGED_HOVER[5:],
     *(_pipeline3_coarse(a) for a in (0.3, 0.5)),
     *_sensitivity("coarse"),
+    # the paper level's hover and its time courses (Fig. 3 of the study):
+    # about 5 h a beat on this machine even with FAS, so it runs last and
+    # over several sessions (resumed from its checkpoint every beat)
+    _converged_hover("paper", 384, 4),
 )
 
 
