@@ -182,6 +182,8 @@ def command(job: Job, workdir: Path) -> list[str]:
         out.parent.mkdir(parents=True, exist_ok=True)
         cmd = [str(BIN / "flapcfd"), "run", case, "--level", job.level,
                "--cycles", str(job.cycles), "--progress-every", "24"]
+        if job.level in ("fine", "paper"):  # minutes a step: checkpoint within the beat
+            cmd += ["--checkpoint-every", "8"]
         return cmd + (["--restart", str(out)] if out.exists() else ["--out", str(out)])
     out = workdir / "pipelines" / f"{job.name}.h5"
     out.parent.mkdir(parents=True, exist_ok=True)
