@@ -142,7 +142,7 @@ JOBS: tuple[Job, ...] = (
     *_sensitivity("coarse"),
     # the paper level's hover and its time courses (Fig. 3 of the study):
     # about 5 h a beat on this machine even with FAS, so it runs last and
-    # over several sessions (resumed from its checkpoint every beat)
+    # over several sessions (resumed from its checkpoint, written every 8 steps)
     _converged_hover("paper", 384, 4),
 )
 
