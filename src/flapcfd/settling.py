@@ -88,8 +88,9 @@ RATIO_CAP = 0.95
 
 #: Fewest beats before the damped-oscillation model is tried.
 OSC_MIN_BEATS = 12
-#: Beats the damped-oscillation model is fitted to (the last ones).
-OSC_WINDOW = 16
+#: Beats the damped-oscillation model is fitted to (the last ones): at
+#: least 1.5 periods of the q series' 9-13-beat swings (docs/pipeline.md).
+OSC_WINDOW = 20
 
 #: Changes below this fraction of the values' size count as zero.
 _ZERO = 1e-13
