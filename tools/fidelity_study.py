@@ -71,8 +71,10 @@ def _axis(a: float) -> dict[str, dict[str, Any]]:
 #: beats (the q series approach their limit as a slow damped oscillation,
 #: and did not settle in 30), and a response's absolute floor of 5e-4, so
 #: that a control derivative from offsets of +-4 deg has a beat-convergence
-#: error below 0.01 (2 x 5e-4 / 0.14 rad = 0.007).
-SETTLED = {"cfd": {"max_cycles": 60}, "series": {"response_atol": 5e-4}}
+#: error below 0.01 (2 x 5e-4 / 0.14 rad = 0.007), and a relative tolerance
+#: of 1 %: a derivative near zero made of two large responses (Z_u: two of
+#: -0.066 that cancel) needs each to 0.001, which 2 % (0.0013) did not give.
+SETTLED = {"cfd": {"max_cycles": 60}, "series": {"response_atol": 5e-4, "response_rtol": 0.01}}
 
 
 def _settled(keys: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
