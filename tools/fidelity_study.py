@@ -60,13 +60,6 @@ def _axis(a: float) -> dict[str, dict[str, Any]]:
     return {"wing": {"pitch_axis": a}}
 
 
-#: The queue, in the order it is worked through: the three-point pipeline
-#: per pitch axis on smoke and the sensitivity to the planform's r̂1 (shape
-#: law ± 0.015) and the flip duration (20 %, 30 %) at the pitch axis 0.4
-#: (docs/model-choices.md), the time-step series on smoke, the pitch-axis
-#: hover on coarse, the time step on coarse, the three-point pipelines on
-#: coarse (per axis, then the sensitivity), the grid series at 96 steps per
-#: beat on medium.
 #: What the coarse pipelines add to their case: series runs may take 60
 #: beats (the q series approach their limit as a slow damped oscillation,
 #: and did not settle in 30), and a response's absolute floor of 5e-4, so
@@ -125,6 +118,14 @@ CONVERGED_HOVER: tuple[Job, ...] = (
     _converged_hover("coarse", 192, 16),
 )
 
+#: The queue, in the order it is worked through: the three-point pipeline
+#: per pitch axis on smoke and the sensitivity to the planform's r̂1 (shape
+#: law ± 0.015) and the flip duration (20 %, 30 %) at the pitch axis 0.4
+#: (docs/model-choices.md), the time-step series on smoke, the pitch-axis
+#: hover on coarse, the time step on coarse (shipped sub-iterations); then
+#: the converged space/time series interleaved with the coarse three-point
+#: pipelines at 0.4 and 0.2 c, the coarse pipelines at 0.3 and 0.5 c, the
+#: coarse sensitivity, and last the paper level's hover.
 JOBS: tuple[Job, ...] = (
     *(Job(f"pipeline3-smoke-axis{a}", "pipeline", "cases/hoverfly-3point.toml", "smoke",
           _axis(a)) for a in (0.2, 0.4, 0.3, 0.5)),
@@ -219,69 +220,74 @@ def run(jobs: list[Job], workdir: Path) -> int:
     return failed
 
 
-def table(workdir: Path) -> None:
-    """Print the hover runs' last-beat means, their last change, and the
-    periodic limit of each with its error (:func:`flapcfd.settling.estimate_limit`)."""
+def _hover_run(workdir: Path, job: Job) -> tuple[Any, list[Any], list[Any]] | None:
+    """A hover job's run record, its beat means of C_V, C_H, C_M and their
+    periodic limits (from beat 2 on: the first beat from rest is the
+    impulsive start), or ``None`` before its first beat."""
     from flapcfd.io.runfile import read_record
     from flapcfd.results import cycle_means
     from flapcfd.settling import estimate_limit
 
+    path = workdir / "hover" / f"{job.name}.h5"
+    if job.kind != "hover" or not path.exists():
+        return None
+    rec = read_record(path)
+    means = [cycle_means(rec.history[k], rec.steps_per_cycle) for k in ("CV", "CH", "CM")]
+    n = len(means[0])
+    if n == 0:
+        return None
+    return rec, means, [estimate_limit(m[1:] if n > 2 else m) for m in means]
+
+
+def table(workdir: Path) -> None:
+    """Print the hover runs' last-beat means, their last change, and the
+    periodic limit of each with its error (:func:`flapcfd.settling.estimate_limit`)."""
     print(f"{'run':28s} {'beats':>5s} {'C_V':>9s} {'C_H':>9s} {'C_M':>9s} {'change':>9s}   "
           "limits (method): C_V, C_H, C_M")
     for job in JOBS:
-        path = workdir / "hover" / f"{job.name}.h5"
-        if job.kind != "hover" or not path.exists():
+        found = _hover_run(workdir, job)
+        if found is None:
             continue
-        rec = read_record(path)
-        means = [cycle_means(rec.history[k], rec.steps_per_cycle) for k in ("CV", "CH", "CM")]
+        _, means, lim = found
         n = len(means[0])
-        if n == 0:
-            continue
         last = [m[-1] for m in means]
         change = max(abs(m[-1] - m[-2]) for m in means) if n > 1 else float("nan")
-        # from beat 2 on: the first beat from rest is the impulsive start
-        lim = [estimate_limit(m[1:] if n > 2 else m) for m in means]
         limits = ", ".join(f"{e.value:+.4f} ± {e.error:.1e} ({e.method})" for e in lim)
         print(f"{job.name:28s} {n:5d} {last[0]:9.4f} {last[1]:+9.4f} {last[2]:+9.4f} "
               f"{change:9.2e}   {limits}")
 
 
-#: Cells of each level (smoke 12x24x20, coarse 32x48x32, medium 48x72x48):
-#: the grid's refinement ratio is the cube root of their ratio.
-LEVEL_CELLS = {"smoke": 5760, "coarse": 49152, "medium": 165888}
 #: Observed orders a Richardson extrapolation is believed for: the scheme is
 #: second order in space and time; far outside, the levels are not in the
 #: asymptotic range and an extrapolation would mean nothing.
 ORDERS = (0.5, 4.0)
-#: The published balance C_V = W+ (docs/method.md).
-W_PLUS = 1.458
+
+
+def _level_cells(level: str) -> int:
+    """Cells of a grid level (grids/levels.toml)."""
+    from flapcfd.mesh.grid import get_level
+
+    ni, nj, nk = get_level(level).shape
+    return (ni - 1) * (nj - 1) * (nk - 1)
 
 
 def _hover_rows(workdir: Path) -> list[dict[str, Any]]:
-    """The converged hover runs found: level, steps per beat, beats, limits
-    (C_V, C_H, C_M from beat 2 on) and the solver's cost."""
+    """The converged hover runs found with three beats or more: level,
+    cells, steps per beat, beats, limits (C_V, C_H, C_M from beat 2 on)
+    and the solver's cost in the last beat."""
     import numpy as np
-
-    from flapcfd.io.runfile import read_record
-    from flapcfd.results import cycle_means
-    from flapcfd.settling import estimate_limit
 
     rows = []
     for job in CONVERGED_HOVER:
-        path = workdir / "hover" / f"{job.name}.h5"
-        if not path.exists():
+        found = _hover_run(workdir, job)
+        if found is None or len(found[1][0]) < 3:
             continue
-        rec = read_record(path)
-        spc = rec.steps_per_cycle
-        means = [cycle_means(rec.history[k], spc) for k in ("CV", "CH", "CM")]
-        n = len(means[0])
-        if n < 3:
-            continue
-        h = rec.history
+        rec, means, limits = found
+        spc, n, h = rec.steps_per_cycle, len(means[0]), rec.history
         last = slice((n - 1) * spc, n * spc)  # the last complete beat
         rows.append({
-            "job": job.name, "level": job.level, "spc": spc, "beats": n,
-            "limits": [estimate_limit(m[1:]) for m in means],
+            "job": job.name, "level": job.level, "cells": _level_cells(job.level), "spc": spc,
+            "beats": n, "limits": limits,
             "n_sub": float(np.mean(h["n_sub"][last])), "n_sub_max": int(np.max(h["n_sub"][last])),
             "converged": float(np.mean(h["converged"][last])),
             "s_per_step": float(np.mean(h["wall_s"][last])),
@@ -292,8 +298,10 @@ def _hover_rows(workdir: Path) -> list[dict[str, Any]]:
 def space_time(workdir: Path, figure: Path | None) -> None:
     """Print the space/time study of the converged hover runs as Markdown
     (table, Richardson estimates) and draw ``figure``."""
+    from flapcfd.case import load_case
     from flapcfd.convergence import richardson
 
+    w_plus = load_case(REPO / "cases" / "hoverfly.toml").ref.W_plus
     rows = _hover_rows(workdir)
     by = {(r["level"], r["spc"]): r for r in rows}
     print("| level | cells | steps/beat | beats | C̄_V (limit ± error) | C̄_V / W⁺ | C̄_H | C̄_M "
@@ -301,8 +309,8 @@ def space_time(workdir: Path, figure: Path | None) -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         cv, ch, cm = r["limits"]
-        print(f"| {r['level']} | {LEVEL_CELLS[r['level']]} | {r['spc']} | {r['beats']} | "
-              f"{cv.value:.4f} ± {cv.error:.1e} | {cv.value / W_PLUS:.3f} | {ch.value:+.4f} | "
+        print(f"| {r['level']} | {r['cells']} | {r['spc']} | {r['beats']} | "
+              f"{cv.value:.4f} ± {cv.error:.1e} | {cv.value / w_plus:.3f} | {ch.value:+.4f} | "
               f"{cm.value:+.4f} | {r['n_sub']:.1f} ({r['n_sub_max']}) | "
               f"{100 * r['converged']:.0f} % | {r['s_per_step']:.2f} |")
     print()
@@ -337,16 +345,17 @@ def space_time(workdir: Path, figure: Path | None) -> None:
     if ("coarse", 96) in by and ("coarse", 192) in by:
         a, b = by[("coarse", 96)]["limits"][0].value, by[("coarse", 192)]["limits"][0].value
         print(f"- time alone, coarse (96, 192): C̄_V {a:.4f}, {b:.4f}, change {b - a:+.4f}")
-    r1 = (LEVEL_CELLS["coarse"] / LEVEL_CELLS["smoke"]) ** (1 / 3)
-    r2 = (LEVEL_CELLS["medium"] / LEVEL_CELLS["coarse"]) ** (1 / 3)
+    cells = {lv: _level_cells(lv) for lv in ("smoke", "coarse", "medium")}
+    r1 = (cells["coarse"] / cells["smoke"]) ** (1 / 3)
+    r2 = (cells["medium"] / cells["coarse"]) ** (1 / 3)
     rich(f"grid alone at 96 steps per beat (smoke, coarse, medium; ratios {r1:.2f}, {r2:.2f})",
          [("smoke", 96), ("coarse", 96), ("medium", 96)], (r1, r2))
     if figure is not None and rows:
-        _space_time_figure(rows, figure)
+        _space_time_figure(rows, figure, w_plus)
         print(f"\nfigure: {figure}")
 
 
-def _space_time_figure(rows: list[dict[str, Any]], path: Path) -> None:
+def _space_time_figure(rows: list[dict[str, Any]], path: Path, w_plus: float) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -362,14 +371,14 @@ def _space_time_figure(rows: list[dict[str, Any]], path: Path) -> None:
     ax1.set_ylabel("C̄_V (periodic limit)")
     ax1.set_xlim(left=0)
     ax1.set_title("time alone")
-    pts = sorted((LEVEL_CELLS[r["level"]] ** (-1 / 3), r["limits"][0], r["level"])
+    pts = sorted((r["cells"] ** (-1 / 3), r["limits"][0], r["level"])
                  for r in rows if r["spc"] == 96)
     if pts:
         ax2.errorbar([h for h, _, _ in pts], [e.value for _, e, _ in pts],
                      yerr=[e.error for _, e, _ in pts], marker="o", capsize=3)
         for h, e, lv in pts:
             ax2.annotate(lv, (h, e.value), textcoords="offset points", xytext=(5, 5))
-    ax2.axhline(W_PLUS, color="0.5", ls="--", label="W⁺ (the published balance)")
+    ax2.axhline(w_plus, color="0.5", ls="--", label="W⁺ (the published balance)")
     ax2.set_xlabel("grid spacing: cells^(-1/3)")
     ax2.set_xlim(left=0)
     ax2.set_title("grid alone, 96 steps per beat")

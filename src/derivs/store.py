@@ -283,8 +283,9 @@ class RunStore:
             if header is None:
                 return
             old_model, old = header.model, _normalized(header.settings)
-            if old_model != self.model_name or old != _normalized(json.loads(self._settings_json)):
-                diff = sorted(k for k in set(old) | set(settings) if old.get(k) != settings.get(k))
+            new = _normalized(json.loads(self._settings_json))
+            if old_model != self.model_name or old != new:
+                diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
                 raise StoreMismatchError(
                     f"{self.path}: holds runs of aerodynamic model {old_model!r} made with "
                     f"other settings (differing: {', '.join(diff) or 'model'}); they cannot be "

@@ -186,14 +186,17 @@ def _oscillation(s: np.ndarray) -> tuple[float, float, float] | None:
     if s.size < OSC_MIN_BEATS:
         return None
     k = min(s.size, OSC_WINDOW)
-    fits = [_prony(s[-m:]) for m in (k, k - 2, k - 4)]
-    if any(f is None for f in fits):
+    fit = _prony(s[-k:])
+    if fit is None:
         return None
-    L, se, root = fits[0]
+    L, se, root = fit
     rho, theta = abs(root), abs(math.atan2(root.imag, root.real))
     if root.imag == 0.0 or rho > RATIO_CAP or theta * k < 2.0 * math.pi * (1.0 - 1e-9):
         return None
-    spread = max(abs(f[0] - L) for f in fits[1:])
+    shorter = [_prony(s[-m:]) for m in (k - 2, k - 4)]
+    if any(f is None for f in shorter):
+        return None
+    spread = max(abs(f[0] - L) for f in shorter)
     return L, max(3.0 * se, 2.0 * spread), rho
 
 
