@@ -39,12 +39,10 @@ import sys
 import time
 from pathlib import Path
 
-import numba
 import numpy as np
 
 from flapcfd.case import load_case
-from flapcfd.io.runfile import read_record
-from flapcfd.solver.run import make_setup
+from flapcfd.solver.run import initial_flow, make_setup
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -108,7 +106,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--medium", action="store_true", help="add the medium level")
     ap.add_argument("--steps", type=int, default=0, help="steps per test (default: one beat)")
     ap.add_argument("--start", action="append", default=[], metavar="LEVEL=RUN.h5",
-                    help="start that level from this run file's checkpoint")
+                    help="start that level from this run file's flow at the end of a cycle "
+                    "(another level's or time step's is carried over)")
     ap.add_argument("--threads", type=int, default=0, help="numba threads (0: all)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME:KEY=VALUE,...",
                     help="the tests to compare (replaces the built-in list; repeatable)")
@@ -126,11 +125,9 @@ def main(argv: list[str] | None = None) -> int:
         setup = make_setup(case, level, threads=a.threads)
         s = setup.solver
         if level in starts:
-            rec = read_record(starts[level])
-            if rec.state is None or rec.level != level:
-                raise SystemExit(f"{starts[level]}: no checkpoint on level {level}")
-            s.load_state(rec.state)
-            where = f"{starts[level]} (step {rec.steps})"
+            rec, state, how = initial_flow(starts[level], case, level, setup)
+            s.load_state(state)
+            where = f"{starts[level]} (step {rec.steps}{': ' + how if how else ''})"
         else:
             where = "rest (impulsive start)"
         state = s.state()

@@ -34,8 +34,7 @@ import time
 import numpy as np
 
 from flapcfd.case import load_case
-from flapcfd.io.runfile import read_record
-from flapcfd.solver.run import make_setup
+from flapcfd.solver.run import initial_flow, make_setup
 
 
 def setting_value(text: str):
@@ -136,8 +135,8 @@ def main() -> None:
                     "histories (relative to each step's first) of every run to this .npz")
     ap.add_argument("--no-warmup", action="store_true",
                     help="do not run (and undo) one step per variant before timing")
-    ap.add_argument("--restart", help="start from this run file's checkpoint (same case "
-                    "and level)")
+    ap.add_argument("--restart", help="start from this run file's flow at the end of a cycle "
+                    "(another level's or time step's is carried over)")
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--reference", type=int, metavar="K",
                     help="compare every variant's loads step by step with variant K (0: the "
@@ -151,10 +150,10 @@ def main() -> None:
     setup = make_setup(case, a.level)
     s = setup.solver
     if a.restart:
-        rec = read_record(a.restart)
-        if rec.state is None or rec.level != a.level:
-            raise SystemExit(f"{a.restart}: no checkpoint on level {a.level}")
-        s.load_state(rec.state)
+        _, state, how = initial_flow(a.restart, case, a.level, setup)
+        s.load_state(state)
+        if how:
+            print(f"initial flow {a.restart}: {how}")
     over = dict(kv.split("=", 1) for kv in a.set)
     base = dataclasses.replace(s.settings, **{k: setting_value(v) for k, v in over.items()})
     if a.skip:

@@ -217,16 +217,8 @@ def test_initial_flow_takes_the_flow_not_the_histories(case, tmp_path):
     assert read_record(tmp_path / "b.h5").initial_flow == str(tmp_path / "a.h5")
 
 
-def test_initial_flow_must_be_on_the_same_grid_at_a_cycle_end(case, tmp_path):
-    run(case, cycles=1, out=tmp_path / "a.h5")
-    with pytest.raises(RestartMismatch, match=r"cfd\.level"):
-        run(case, cycles=1, initial_flow=tmp_path / "a.h5", level="coarse")
-    with pytest.raises(RestartMismatch, match="time step"):
-        run(case.with_values(cfd={"steps_per_cycle": 2 * N}), cycles=1,
-            initial_flow=tmp_path / "a.h5")
-    with pytest.raises(RestartMismatch, match=r"wing\.pitch_axis"):
-        run(case.with_values(wing={"pitch_axis": 0.25}), cycles=1,
-            initial_flow=tmp_path / "a.h5")
+def test_initial_flow_must_be_at_a_cycle_end(case, tmp_path):
+    # (another grid or time step is carried over: tests/test_transfer.py)
     with pytest.raises(RunInterrupted):
         run(case, cycles=2, out=tmp_path / "m.h5", fake={"interrupt_at": N + 3},
             checkpoint_every=2)

@@ -46,7 +46,9 @@ BIN = Path(sys.executable).parent
 class Job:
     """One study run: ``kind`` "hover" or "pipeline", the base case file
     (relative to the repository), the grid level, the keys that differ from
-    the base (table -> key -> value) and, for hover, the beats to run."""
+    the base (table -> key -> value), for hover the beats to run and the run
+    file (relative to the work directory) whose flow it starts from (empty:
+    from rest; another level's flow is carried over)."""
 
     name: str
     kind: str
@@ -54,6 +56,7 @@ class Job:
     level: str
     keys: dict[str, dict[str, Any]] = field(default_factory=dict)
     cycles: int = 10
+    initial_flow: str = ""
 
 
 def _axis(a: float) -> dict[str, dict[str, Any]]:
@@ -98,9 +101,10 @@ CONVERGED = {"multigrid_levels": 4, "mg_pre": 2, "mg_post": 2, "sheet_lines": Tr
              "residual_drop": 1e-3, "max_subiterations": 80}
 
 
-def _converged_hover(level: str, spc: int, cycles: int) -> Job:
+def _converged_hover(level: str, spc: int, cycles: int, initial_flow: str = "",
+                     **solver: Any) -> Job:
     return Job(f"hover-{level}-spc{spc}-fas", "hover", "cases/hoverfly.toml", level,
-               {"cfd": {"steps_per_cycle": spc, **CONVERGED}}, cycles)
+               {"cfd": {"steps_per_cycle": spc, **CONVERGED, **solver}}, cycles, initial_flow)
 
 
 def _pipeline3_coarse(a: float) -> Job:
@@ -118,14 +122,22 @@ CONVERGED_HOVER: tuple[Job, ...] = (
     _converged_hover("coarse", 192, 16),
 )
 
+#: The paper level's hover and its time courses (Fig. 3 of the study),
+#: started from the medium level's periodic flow (carried over to the paper
+#: grid and step; from rest its first steps cost 5-20 times more), with the
+#: five FAS levels the paper grid has: about 35 min a beat on 2 idle cores
+#: (docs/solver.md), checkpointed every 8 steps.
+PAPER_HOVER = _converged_hover("paper", 384, 3, "hover/hover-medium-spc96-fas.h5",
+                               multigrid_levels=5, max_subiterations=200)
+
 #: The queue, in the order it is worked through: the three-point pipeline
 #: per pitch axis on smoke and the sensitivity to the planform's r̂1 (shape
 #: law ± 0.015) and the flip duration (20 %, 30 %) at the pitch axis 0.4
 #: (docs/model-choices.md), the time-step series on smoke, the pitch-axis
 #: hover on coarse, the time step on coarse (shipped sub-iterations); then
 #: the converged space/time series interleaved with the coarse three-point
-#: pipelines at 0.4 and 0.2 c, the coarse pipelines at 0.3 and 0.5 c, the
-#: coarse sensitivity, and last the paper level's hover.
+#: pipelines at 0.4 and 0.2 c, the paper level's hover, the coarse
+#: pipelines at 0.3 and 0.5 c and the coarse sensitivity.
 JOBS: tuple[Job, ...] = (
     *(Job(f"pipeline3-smoke-axis{a}", "pipeline", "cases/hoverfly-3point.toml", "smoke",
           _axis(a)) for a in (0.2, 0.4, 0.3, 0.5)),
@@ -141,12 +153,9 @@ JOBS: tuple[Job, ...] = (
     *CONVERGED_HOVER[3:5],
     _pipeline3_coarse(0.2),
     *CONVERGED_HOVER[5:],
+    PAPER_HOVER,
     *(_pipeline3_coarse(a) for a in (0.3, 0.5)),
     *_sensitivity("coarse"),
-    # the paper level's hover and its time courses (Fig. 3 of the study):
-    # about 5 h a beat on this machine even with FAS, so it runs last and
-    # over several sessions (resumed from its checkpoint, written every 8 steps)
-    _converged_hover("paper", 384, 4),
 )
 
 
@@ -185,9 +194,13 @@ def command(job: Job, workdir: Path) -> list[str]:
         out.parent.mkdir(parents=True, exist_ok=True)
         cmd = [str(BIN / "flapcfd"), "run", case, "--level", job.level,
                "--cycles", str(job.cycles), "--progress-every", "24"]
-        if job.level in ("fine", "paper"):  # minutes a step: checkpoint within the beat
+        if job.level in ("fine", "paper"):  # seconds a step: checkpoint within the beat
             cmd += ["--checkpoint-every", "8"]
-        return cmd + (["--restart", str(out)] if out.exists() else ["--out", str(out)])
+        if out.exists():
+            return cmd + ["--restart", str(out)]
+        if job.initial_flow:
+            cmd += ["--initial-flow", str(workdir / job.initial_flow)]
+        return cmd + ["--out", str(out)]
     out = workdir / "pipelines" / f"{job.name}.h5"
     out.parent.mkdir(parents=True, exist_ok=True)
     return [str(BIN / "mpiexec"), "-n", "2", str(BIN / "derivs"), "run", case, "--aero", "cfd",

@@ -113,6 +113,7 @@ def _cmd_compile(args: argparse.Namespace) -> int:
 
     from flapcfd.case import load_case
     from flapcfd.solver.run import make_setup
+    from flapcfd.solver.transfer import interpolate_cells
 
     case = load_case(args.case)
     print("compiling the solver kernels (or loading them from numba's cache): about 2-4 min "
@@ -121,6 +122,8 @@ def _cmd_compile(args: argparse.Namespace) -> int:
     setup = make_setup(case, "smoke")
     for _ in range(2):
         setup.solver.step()
+    xc = setup.solver.fields()["xc"]  # the transfer between levels (--initial-flow)
+    interpolate_cells(xc, [xc], xc[:2, :2, :2])
     cache = os.environ.get("NUMBA_CACHE_DIR", "numba's default cache (__pycache__ beside the "
                            "installed modules)")
     print(f"solver kernels ready in {time.perf_counter() - t0:.0f} s, cached in {cache}; "
@@ -293,7 +296,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--restart", default=None, help="resume from this run file's checkpoint "
                    "(same case, level and time step)")
     r.add_argument("--initial-flow", default=None, help="start from the flow (not the "
-                   "histories) of this run file: another case's periodic flow on the same grid")
+                   "histories) of this run file at the end of a cycle: another case's periodic "
+                   "flow, on this grid and step or carried over from another level or step")
     r.add_argument("--checkpoint-every", type=_whole(0), default=0, metavar="STEPS",
                    help="also checkpoint every this many steps (default: at cycle ends only)")
     r.add_argument("--fields-at", type=_phases, metavar="PHASES", help="write the flow field "

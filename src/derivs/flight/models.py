@@ -245,7 +245,9 @@ class CFDFlight:
         Grid level.
     initial_flow : path or None
         A run file whose checkpoint (the end of a cycle) is the start's flow
-        (the equilibrium's periodic flow); ``None`` starts from rest.
+        (the equilibrium's periodic flow; from another level or time step
+        it is carried over, :func:`flapcfd.solver.run.initial_flow`);
+        ``None`` starts from rest.
     threads : int
         Numba threads (0: all).
     """
@@ -254,8 +256,7 @@ class CFDFlight:
 
     def __init__(self, motion: FreeKinematics, case: Case, level: str,
                  initial_flow: str | Path | None = None, threads: int = 0) -> None:
-        from flapcfd.io.runfile import read_record
-        from flapcfd.solver.run import RestartMismatch, make_setup
+        from flapcfd.solver.run import initial_flow as flow_of, make_setup
 
         self.setup = make_setup(case, level, motion, threads)
         self.solver = self.setup.solver
@@ -264,25 +265,19 @@ class CFDFlight:
         self.step_info: dict[str, Any] = {}
         self._held_loads: np.ndarray | None = None
         if initial_flow is not None:
-            rec = read_record(initial_flow)
-            if rec.state is None or rec.steps % rec.steps_per_cycle:
-                raise RestartMismatch(f"{initial_flow}: an initial flow must be a checkpoint "
-                                      f"at the end of a cycle (this one is at step {rec.steps})")
-            if not np.isclose(rec.dt, self.setup.dt, rtol=1e-12) or \
-                    tuple(rec.grid_shape) != tuple(self.setup.nodes.shape[:3]):
-                raise RestartMismatch(
-                    f"{initial_flow}: its grid {tuple(rec.grid_shape)} or time step "
-                    f"{rec.dt!r} differ from level {level}'s {tuple(self.setup.nodes.shape[:3])}"
-                    f", {self.setup.dt!r}")
-            state = dict(rec.state)
+            rec, state, carried = flow_of(initial_flow, case, level, self.setup)
+            state = dict(state)
             state["t"], state["step"] = 0.0, 0  # the same phase: a cycle's end is t = 0
             self.solver.load_state(state)
-            spc = rec.steps_per_cycle
-            h = {k: np.asarray(rec.history[k][-spc:], dtype=float) for k in ("CV", "CH", "CM")}
-            self._held_loads = np.column_stack([h["CH"], -h["CV"], h["CM"]])
+            if carried is None:  # this grid's and step's own periodic flow
+                spc = rec.steps_per_cycle
+                h = {k: np.asarray(rec.history[k][-spc:], dtype=float) for k in ("CV", "CH", "CM")}
+                self._held_loads = np.column_stack([h["CH"], -h["CV"], h["CM"]])
 
     def held_beat_loads(self) -> np.ndarray | None:
-        """The last cycle of the initial flow's run (``None`` from rest)."""
+        """The last cycle of the initial flow's run (``None`` from rest, or
+        from a flow carried over from another grid or time step: not this
+        level's periodic flow)."""
         return None if self._held_loads is None else self._held_loads.copy()
 
     def loads(self, fresh: bool = False) -> np.ndarray:

@@ -219,6 +219,31 @@ def _differences(here: dict, there: dict, keys: Sequence[tuple[str, str]]) -> li
     return out
 
 
+def initial_flow(path: str | Path, case: Case, level: str, setup: Setup
+                 ) -> tuple[RunRecord, dict[str, Any], str | None]:
+    """The run file at ``path``, the solver state a run of ``case`` on
+    ``level`` (its ``setup``) starts from, and a sentence saying how it was
+    carried over (:func:`flapcfd.solver.transfer.initial_state`: ``None``
+    for the checkpoint as it is, on the same grid and step; else
+    interpolated to this grid and moved to this step).  :class:`RestartMismatch` when the file holds no
+    checkpoint at the end of a cycle or its grid cannot be rebuilt."""
+    from flapcfd.solver.transfer import initial_state
+
+    rec = read_record(path)
+    if rec.state is None or rec.steps == 0 or rec.steps % rec.steps_per_cycle:
+        raise RestartMismatch(f"{path}: an initial flow must be a checkpoint at the end of "
+                              f"a cycle (this one is at step {rec.steps})")
+    there = case_from_text(rec.case_text, f"{path} (stored case)").tables
+    same_grid = (rec.level == level and not _differences(case.tables, there, GRID_KEYS)
+                 and tuple(rec.grid_shape) == tuple(setup.nodes.shape[:3]))
+    try:
+        state, how = initial_state(rec, str(path), setup.solver.fields()["xc"], setup.dt,
+                                   same_grid)
+    except ValueError as exc:
+        raise RestartMismatch(str(exc)) from None
+    return rec, state, how
+
+
 class _Sigint:
     """SIGINT deferred to the end of the current step: the first Ctrl-C
     sets ``pending``, a second one raises KeyboardInterrupt at once."""
@@ -628,24 +653,16 @@ class CfdRun:
                  f"({rec.steps / self.spc:.4g} cycles)")
 
     def start_from(self, path: str | Path) -> None:
-        """Start from the flow of another run (other kinematics, controls or
-        body motion; same grid and time step), at the end of one of its
-        cycles.  Its histories are not taken: this run's time starts at 0."""
-        rec = read_record(path)
-        there = case_from_text(rec.case_text, f"{path} (stored case)").tables
-        diff = _differences(self.case.tables, there, GRID_KEYS)
-        if not math.isclose(rec.dt, self.setup.dt, rel_tol=1e-12):
-            diff.append(f"time step dt = {rec.dt!r} there, {self.setup.dt!r} here "
-                        "(cfd.steps_per_cycle or the stroke amplitude differ)")
-        if diff:
-            raise RestartMismatch(f"{path}: cannot start from the flow of a run on another "
-                                  "grid or time step: " + "; ".join(diff))
-        if rec.state is None or rec.steps == 0 or rec.steps % rec.steps_per_cycle:
-            raise RestartMismatch(f"{path}: an initial flow must be a checkpoint at the end of "
-                                  f"a cycle (this one is at step {rec.steps})")
-        self.setup.solver.load_state(rec.state)
+        """Start from the flow of another run (:func:`initial_flow`: other
+        kinematics, controls, body motion, planform, grid level or time
+        step), at the end of one of its cycles.  Its histories are not
+        taken: this run's time starts at the cycle's end."""
+        rec, state, how = initial_flow(path, self.case, self.level, self.setup)
+        self.setup.solver.load_state(state)
         self.initial_flow = str(path)
-        self.say(f"starting from the flow of {path} (cycle {rec.steps // rec.steps_per_cycle})")
+        self.say(f"starting from the flow of {path} (cycle {rec.steps // rec.steps_per_cycle}, "
+                 f"level {rec.level}, {rec.steps_per_cycle} steps per cycle)"
+                 + (f": {how}" if how else ""))
 
     # -- state ---------------------------------------------------------------
 
