@@ -4,6 +4,7 @@ queue of runs worked through one after another, resumable.
     python -m tools.fidelity_study run [--only NAME,...] [--list]
     python -m tools.fidelity_study table
     python -m tools.fidelity_study space-time [--figure docs/figures/space-time.png]
+    python -m tools.fidelity_study time-courses [--figure docs/figures/hover-time-courses.png]
 
 ``run`` works through :data:`JOBS` in order, each in its own process: a
 *hover* job is one ``flapcfd run`` of a case variant at the published
@@ -21,7 +22,9 @@ C_M of its last beat and their change over the last beat: the numbers the
 docs quote, with this command.  ``space-time`` prints the space/time study
 of the converged hover runs (every step to a drop of 1e-3) as the Markdown
 of docs/validation.md: the periodic limits with their errors, the cost, and
-the Richardson estimates where the changes decrease.
+the Richardson estimates where the changes decrease.  ``time-courses``
+prints and draws the last beat's C_V, C_H, C_M of the converged hover runs
+above smoke (the study's Fig. 3) against the finest level's.
 
 Start it in the background at low priority and go on working::
 
@@ -291,7 +294,7 @@ def _hover_rows(workdir: Path) -> list[dict[str, Any]]:
     import numpy as np
 
     rows = []
-    for job in CONVERGED_HOVER:
+    for job in (*CONVERGED_HOVER, PAPER_HOVER):
         found = _hover_run(workdir, job)
         if found is None or len(found[1][0]) < 3:
             continue
@@ -401,11 +404,65 @@ def _space_time_figure(rows: list[dict[str, Any]], path: Path, w_plus: float) ->
     plt.close(fig)
 
 
+def time_courses(workdir: Path, figure: Path | None) -> None:
+    """Print, for the converged hover runs of every level, the last beat's
+    C_V, C_H, C_M time courses (the study's Fig. 3) summarized — extremes
+    and the rms difference from the finest level's, on common phases — as
+    Markdown, and draw them in ``figure``."""
+    import numpy as np
+
+    runs = []
+    for job in (*CONVERGED_HOVER, PAPER_HOVER):
+        found = _hover_run(workdir, job)
+        if found is None:
+            continue
+        rec, means, _ = found
+        n, spc = len(means[0]), rec.steps_per_cycle
+        if job.level == "smoke" or n < 2:
+            continue
+        last = slice((n - 1) * spc, n * spc)
+        phase = np.arange(1, spc + 1) / spc
+        runs.append((job, n, phase, [np.asarray(rec.history[k][last]) for k in ("CV", "CH", "CM")]))
+    if not runs:
+        print("no converged hover run with two beats yet")
+        return
+    ref_job, _, ref_phase, ref = max(runs, key=lambda r: (_level_cells(r[0].level), len(r[2])))
+    grid = np.arange(1, 97) / 96  # the phases every run has
+    print(f"| level | steps/beat | beat | C_V min, max | C_H min, max | C_M min, max | "
+          f"rms difference from {ref_job.level} {len(ref_phase)} (C_V, C_H, C_M) |")
+    print("|---|---|---|---|---|---|---|")
+    for job, n, phase, c in runs:
+        diffs = [np.sqrt(np.mean((np.interp(grid, phase, x) - np.interp(grid, ref_phase, y)) ** 2))
+                 for x, y in zip(c, ref)]
+        ext = " | ".join(f"{x.min():+.3f}, {x.max():+.3f}" for x in c)
+        print(f"| {job.level} | {len(phase)} | {n} | {ext} | "
+              + ", ".join(f"{d:.3f}" for d in diffs) + " |")
+    if figure is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True, constrained_layout=True)
+        for job, n, phase, c in runs:
+            for ax, x in zip(axes, c):
+                ax.plot(phase, x, label=f"{job.level}, {len(phase)} steps/beat (beat {n})")
+        for ax, name in zip(axes, ("C_V", "C_H", "C_M")):
+            ax.set_ylabel(name)
+            ax.axhline(0.0, color="0.7", lw=0.5)
+        axes[-1].set_xlabel("t / τ_c (phase of the beat; downstroke first)")
+        axes[0].legend(fontsize=8)
+        fig.savefig(figure, dpi=110)
+        plt.close(fig)
+        print(f"\nfigure: {figure}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tools.fidelity_study", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("action", choices=("run", "table", "space-time"))
-    ap.add_argument("--figure", type=Path, help="space-time: the figure to write (PNG)")
+    ap.add_argument("action", choices=("run", "table", "space-time", "time-courses"))
+    ap.add_argument("--figure", type=Path, help="space-time, time-courses: the figure to "
+                    "write (PNG)")
     ap.add_argument("--workdir", type=Path, default=REPO / "results" / "studies")
     ap.add_argument("--only", default="", help="comma-separated job names")
     ap.add_argument("--list", action="store_true", help="list the jobs and exit")
@@ -426,6 +483,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.action == "space-time":
         space_time(args.workdir, args.figure)
+        return 0
+    if args.action == "time-courses":
+        time_courses(args.workdir, args.figure)
         return 0
     os.environ.setdefault("NUMBA_CACHE_DIR", str(REPO / ".numba_cache"))
     return 1 if run(jobs, args.workdir) else 0
