@@ -42,6 +42,7 @@ class Transfer:
     not_found: int
 
     def describe(self) -> str:
+        """The counts in a sentence, for the run's log."""
         n = self.inside + self.clamped + self.not_found
         return (f"{n} cells interpolated: {self.inside} inside the source's centroids, "
                 f"{self.clamped} on its hull, {self.not_found} from the nearest centroid")
