@@ -353,3 +353,55 @@ def test_divergence_region_case_key(repo_root):
     for line in ('divergence_region = "tip"', "divergence_region = 1"):
         with pytest.raises(ConfigError, match=r"cfd\.divergence_region"):
             case_from_text(_case_text(repo_root, line), "c.toml")
+
+
+# -- drop_reference_steps: the drops measured from the last steps' first norms
+
+
+def _scripted_steps(setup, state, settings, scales):
+    """Steps from ``state`` whose norms start at ``scales`` (one per step)
+    and fall by 0.7 a sweep; the sub-iterations of each."""
+    s = setup.solver
+    s.load_state(state)
+    subs = []
+    for a in scales:
+        st = s.state()
+        info = scripted_step(setup, st, settings, res=lambda m, a=a: a * FAST(m),
+                             span=FAST, div=lambda m, a=a: a * FAST(m))
+        subs.append(info.n_sub)
+    return subs
+
+
+def test_drop_reference_over_the_last_steps(smoke):
+    setup, state = smoke
+    base = SolverSettings(residual_drop=1e-3, max_subiterations=200)
+    scales = [1.0, 1.0, 0.01, 0.01, 0.01, 0.01]  # a step whose flow hardly changes
+    own = _scripted_steps(setup, state, base, scales)
+    ref = _scripted_steps(setup, state, dataclasses.replace(base, drop_reference_steps=3),
+                          scales)
+    assert own == [first(0.7, 1e-3)] * 6 == [20] * 6
+    # steps 3-5 stop at steps 1-2's absolute level, 1e-3 x 1.0 = 0.01 x 0.7^m;
+    # step 6's window (steps 3-5 and itself) holds only the small ones
+    assert ref == [20, 20, first(0.7, 1e-1), first(0.7, 1e-1), first(0.7, 1e-1), 20]
+
+
+def test_drop_reference_is_part_of_an_exact_restart(smoke):
+    setup, state = smoke
+    s = setup.solver
+    st = SolverSettings(residual_drop=1e-3, max_subiterations=200, drop_reference_steps=3)
+    _scripted_steps(setup, state, st, [1.0, 0.5])
+    saved = s.state()
+    np.testing.assert_array_equal(saved["drop_reference"][:, 0], [1.0, 0.5])
+    after = _scripted_steps(setup, saved, st, [0.01])
+    # a fresh solver loses the window ...
+    s.load_state({k: v for k, v in saved.items() if k != "drop_reference"})
+    assert s.state()["drop_reference"].shape == (0, 3)
+    # ... the state restores it
+    assert _scripted_steps(setup, saved, st, [0.01]) == after == [first(0.7, 1e-1)]
+
+
+def test_drop_reference_key(repo_root):
+    case = case_from_text(_case_text(repo_root, "drop_reference_steps = 12"), "c.toml")
+    assert SolverSettings.from_case(case).drop_reference_steps == 12
+    with pytest.raises(ValueError, match="drop_reference_steps must be >= 0"):
+        SolverSettings(drop_reference_steps=-1)

@@ -128,10 +128,13 @@ CONVERGED_HOVER: tuple[Job, ...] = (
 #: The paper level's hover and its time courses (Fig. 3 of the study),
 #: started from the medium level's periodic flow (carried over to the paper
 #: grid and step; from rest its first steps cost 5-20 times more), with the
-#: five FAS levels the paper grid has: about 35 min a beat on 2 idle cores
-#: (docs/solver.md), checkpointed every 8 steps.
+#: five FAS levels the paper grid has and the drops measured from the
+#: largest first norms of the last quarter beat (96 steps: mid-stroke steps
+#: took up to 93 cycles with their own; docs/solver.md, "A drop reference
+#: over the last steps"), checkpointed every 8 steps.
 PAPER_HOVER = _converged_hover("paper", 384, 3, "hover/hover-medium-spc96-fas.h5",
-                               multigrid_levels=5, max_subiterations=200)
+                               multigrid_levels=5, max_subiterations=200,
+                               drop_reference_steps=96)
 
 #: The queue, in the order it is worked through: the three-point pipeline
 #: per pitch axis on smoke and the sensitivity to the planform's r̂1 (shape

@@ -51,6 +51,7 @@ SIGNATURE_DEFAULTS = {
     ("cfd", "mg_prolong"): "trilinear",
     ("cfd", "mg_damping"): 1.0,
     ("cfd", "sheet_lines"): False,
+    ("cfd", "drop_reference_steps"): 0,
 }
 #: Tables that never enter a CFD run's flow: the case's names, the derivs
 #: pipeline's tables, and the quasi-steady model's coefficients.
@@ -265,6 +266,12 @@ CASE_SCHEMA: dict[str, Table] = {
                 "bool", "after every sweep, one line Gauss-Seidel pass along j on the cut "
                 "cells beyond root and tip (the stiffest cells of the grid; docs/solver.md)",
                 default=False,
+            ),
+            "drop_reference_steps": F(
+                "int", "0: the drops are measured from each step's own first residual and "
+                "div u; N > 0: from the largest first values of the step and the N before it "
+                "(mid-stroke steps, whose own first values are small, then stop at their "
+                "neighbours' level; docs/solver.md)", default=0, lo=0,
             ),
         },
         optional=True,

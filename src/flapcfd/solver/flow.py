@@ -226,6 +226,14 @@ class SolverSettings:
         centres in index coordinates, periodic in j).
     mg_damping : float
         With multigrid: factor in (0, 2] on the prolonged correction.
+    drop_reference_steps : int
+        0 (the default): every relative test (residual, ∇·u, span
+        residual) measures the drop from the step's own first value.  N > 0:
+        from the largest first value of this step and the N steps before it,
+        so that a step whose flow hardly changes (mid-stroke, its own first
+        norms small) stops at its neighbours' absolute level instead of
+        converging far deeper (docs/solver.md, "A drop reference over the
+        last steps").
     """
 
     beta: float = 10.0
@@ -258,6 +266,7 @@ class SolverSettings:
     mg_cycle: str = "V"
     mg_prolong: str = "trilinear"
     mg_damping: float = 1.0
+    drop_reference_steps: int = 0
 
     def __post_init__(self) -> None:
         if not self.beta > 0:
@@ -318,6 +327,9 @@ class SolverSettings:
                              f"{self.mg_prolong!r}")
         if not 0 < self.mg_damping <= 2:
             raise ValueError(f"mg_damping must lie in (0, 2], got {self.mg_damping}")
+        if self.drop_reference_steps < 0:
+            raise ValueError(f"drop_reference_steps must be >= 0, got "
+                             f"{self.drop_reference_steps}")
 
     @property
     def div_drop(self) -> float:
@@ -340,7 +352,7 @@ class SolverSettings:
 CASE_KEYS = ("beta", "max_subiterations", "residual_drop", "convergence", "divergence_drop",
              "divergence_region", "loads_tolerance", "loads_window", "multigrid_levels",
              "mg_pre", "mg_post", "mg_coarse", "mg_cycle", "mg_prolong", "mg_damping",
-             "sheet_lines")
+             "sheet_lines", "drop_reference_steps")
 
 
 def _loads_within(loads: Array, before: Array, tol: float) -> bool:
@@ -478,6 +490,9 @@ class FlowSolver:
         self.steady = math.isinf(dt)
         self.t = 0.0
         self.step_count = 0
+        #: the first residual, ∇·u and span residual of the last steps
+        #: (``drop_reference_steps``)
+        self._first_norms: list[tuple[float, float, float]] = []
         self.metrics = m = compute_metrics(nodes) if metrics is None else metrics
         if m.vol.shape != tuple(n - 1 for n in nodes.shape[:3]):
             raise ValueError(f"metrics of cells {m.vol.shape} do not fit nodes {nodes.shape}")
@@ -755,7 +770,8 @@ class FlowSolver:
         """Everything for an exact restart: both time levels, t, step count."""
         P = kn.PAD
         return {"q": self._q[P:-P, P:-P, P:-P].copy(), "q_prev": self._qprev.copy(),
-                "t": self.t, "step": self.step_count}
+                "t": self.t, "step": self.step_count,
+                "drop_reference": np.array(self._first_norms, dtype=np.float64).reshape(-1, 3)}
 
     def load_state(self, state: dict[str, Any]) -> None:
         """Restore a :meth:`state`; the following steps reproduce the
@@ -769,6 +785,8 @@ class FlowSolver:
         self._qprev[...] = qp
         self.t = float(state["t"])
         self.step_count = int(state["step"])
+        self._first_norms = [tuple(float(x) for x in row)
+                             for row in np.asarray(state.get("drop_reference", ())).reshape(-1, 3)]
         self._frame_time = None
 
     def fields(self) -> dict[str, Array]:
@@ -1078,6 +1096,19 @@ class FlowSolver:
         qi[...] = q0 + (y @ Z[:k]).reshape(q0.shape)
         return k
 
+    def _drop_reference(self, res0: float, d0: float, rs0: float) -> tuple[float, float, float]:
+        """The references of the relative tests for a step whose first
+        residual, ∇·u and span residual are ``res0``, ``d0``, ``rs0``: these
+        themselves, or with ``drop_reference_steps`` = N the largest of them
+        and the last N steps' first values (which this step's join)."""
+        n = self.settings.drop_reference_steps
+        if n == 0:
+            return res0, d0, rs0
+        ref = tuple(max([v, *(row[c] for row in self._first_norms)])
+                    for c, v in enumerate((res0, d0, rs0)))
+        self._first_norms = [*self._first_norms, (res0, d0, rs0)][-n:]
+        return ref  # type: ignore[return-value]
+
     def step(self) -> StepInfo:
         """Advance one physical time step (sub-iterate to convergence or to
         ``max_subiterations``)."""
@@ -1116,13 +1147,16 @@ class FlowSolver:
                     d, d0 = ds, ds0
                 else:
                     d, d0 = (dl, dl0) if use_l2 else (div, div0)
-                div_ok = d <= ddrop * d0 or d == 0.0
-                converged = (res <= drop * res0 or res == 0.0) and div_ok
                 if test == "span":
                     rs = self.span_residual()
                     if m == 0:
                         rs0 = rs
-                    converged = (rs <= drop * rs0 or rs == 0.0) and div_ok
+                if m == 0:
+                    ref = self._drop_reference(res0, d0, rs0)
+                div_ok = d <= ddrop * ref[1] or d == 0.0
+                converged = (res <= drop * ref[0] or res == 0.0) and div_ok
+                if test == "span":
+                    converged = (rs <= drop * ref[2] or rs == 0.0) and div_ok
                 elif test == "loads":
                     loads = self.iterate_loads()
                     if loads_prev is not None:
