@@ -4,7 +4,7 @@ queue of runs worked through one after another, resumable.
     python -m tools.fidelity_study run [--only NAME,...] [--list]
     python -m tools.fidelity_study table
     python -m tools.fidelity_study space-time [--figure docs/figures/space-time.png]
-    python -m tools.fidelity_study time-courses [--figure docs/figures/hover-time-courses.png]
+    python -m tools.fidelity_study time-courses [--figure docs/figures/hover-time-courses-converged.png]
 
 ``run`` works through :data:`JOBS` in order, each in its own process: a
 *hover* job is one ``flapcfd run`` of a case variant at the published
@@ -441,22 +441,14 @@ def time_courses(workdir: Path, figure: Path | None) -> None:
         print(f"| {job.level} | {len(phase)} | {n} | {ext} | "
               + ", ".join(f"{d:.3f}" for d in diffs) + " |")
     if figure is not None:
-        import matplotlib
+        from flapcfd.case import load_case
+        from tools.validation import plot_time_courses
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True, constrained_layout=True)
-        for job, n, phase, c in runs:
-            for ax, x in zip(axes, c):
-                ax.plot(phase, x, label=f"{job.level}, {len(phase)} steps/beat (beat {n})")
-        for ax, name in zip(axes, ("C_V", "C_H", "C_M")):
-            ax.set_ylabel(name)
-            ax.axhline(0.0, color="0.7", lw=0.5)
-        axes[-1].set_xlabel("t / τ_c (phase of the beat; downstroke first)")
-        axes[0].legend(fontsize=8)
-        fig.savefig(figure, dpi=110)
-        plt.close(fig)
+        plot_time_courses(
+            [(f"{job.level}, {len(phase)} steps/beat (beat {n})", phase, c)
+             for job, n, phase, c in runs], figure,
+            load_case(REPO / "cases" / "hoverfly.toml").ref.W_plus,
+            "Hover at the published angles, every step converged: last beat")
         print(f"\nfigure: {figure}")
 
 

@@ -115,6 +115,34 @@ def hover_study(case: Case, levels: Sequence[str], workdir: Path, cycles: int | 
     return out
 
 
+def plot_time_courses(curves: Sequence[tuple[str, np.ndarray, Sequence[np.ndarray]]],
+                      path: Path, W_plus: float, title: str) -> None:
+    """C_V, C_H, C_M over a cycle, one line per ``(label, phase, (CV, CH,
+    CM))`` of ``curves``, with W⁺ on the C_V panel; written to ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = ("$C_V$", "$C_H$", "$C_M$")
+    fig, axes = plt.subplots(3, 1, figsize=(6.5, 7.5), sharex=True)
+    for name, phase, values in curves:
+        for ax, v in zip(axes, values):
+            ax.plot(phase, v, label=name)
+    for ax, label in zip(axes, labels):
+        ax.set_ylabel(label)
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.axvline(0.5, color="0.6", lw=0.6, ls=":")
+        ax.grid(alpha=0.3)
+    axes[0].axhline(W_plus, color="k", ls="--", lw=0.8, label=f"$W^+$ = {W_plus:.2f}")
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("t / T (0: dorsal reversal; downstroke 0-0.5, upstroke 0.5-1)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def _plot_hover(runs: list[HoverLevel], W_plus: float, figdir: Path) -> list[Path]:
     import matplotlib
 
@@ -124,25 +152,15 @@ def _plot_hover(runs: list[HoverLevel], W_plus: float, figdir: Path) -> list[Pat
     figdir.mkdir(parents=True, exist_ok=True)
     paths = [figdir / "hover-time-courses.png", figdir / "hover-grid-convergence.png"]
     names = (("CV", "$C_V$"), ("CH", "$C_H$"), ("CM", "$C_M$"))
-    fig, axes = plt.subplots(3, 1, figsize=(6.5, 7.5), sharex=True)
+    curves = []
     for r in runs:
         res, spc = r.result, r.result.meta["steps_per_cycle"]
         n = spc + 1 if len(res.t) > spc else spc  # with phase 0: the previous cycle's end
         phase = np.arange(spc + 1 - n, spc + 1) / spc
-        for ax, (key, _) in zip(axes, names):
-            ax.plot(phase, getattr(res, key)[-n:], label=f"{r.level} (cycle {r.cycles})")
-    for ax, (_, label) in zip(axes, names):
-        ax.set_ylabel(label)
-        ax.axhline(0.0, color="0.6", lw=0.6)
-        ax.axvline(0.5, color="0.6", lw=0.6, ls=":")
-        ax.grid(alpha=0.3)
-    axes[0].axhline(W_plus, color="k", ls="--", lw=0.8, label=f"$W^+$ = {W_plus:.2f}")
-    axes[0].legend(fontsize=8)
-    axes[-1].set_xlabel("t / T (0: dorsal reversal; downstroke 0-0.5, upstroke 0.5-1)")
-    fig.suptitle("Model hoverfly at equilibrium: last computed cycle")
-    fig.tight_layout()
-    fig.savefig(paths[0], dpi=90)
-    plt.close(fig)
+        curves.append((f"{r.level} (cycle {r.cycles})", phase,
+                       [getattr(res, key)[-n:] for key, _ in names]))
+    plot_time_courses(curves, paths[0], W_plus,
+                      "Model hoverfly at equilibrium: last computed cycle")
 
     fig, axes = plt.subplots(1, 3, figsize=(10, 3.4))
     h = np.array([r.cells ** (-1 / 3) for r in runs])

@@ -125,6 +125,22 @@ def _excess(s, t, r):
     return (max(-s, 0.0, s - 1.0) + max(-t, 0.0, t - 1.0) + max(-r, 0.0, r - 1.0))
 
 
+@kernel(inline="always")
+def _local(xs, i, j, k, I, J, K, x, y, z, tol):
+    """(ok, on_hull, s, t, r): the local coordinates of (x, y, z) in dual
+    cell (i, j, k) (:func:`_newton`), or, where the point lies beyond the
+    hull in i or k, its projection onto that face of the cell."""
+    ok, s, t, r = _newton(xs, i, j, k, J, x, y, z, -1.0, -1.0)
+    if not ok:
+        return False, False, s, t, r
+    fs = 0.0 if (s < -tol and i == 0) else (1.0 if (s > 1.0 + tol and i == I - 2) else -1.0)
+    fr = 0.0 if (r < -tol and k == 0) else (1.0 if (r > 1.0 + tol and k == K - 2) else -1.0)
+    if fs < 0.0 and fr < 0.0:
+        return True, False, s, t, r
+    ok, s, t, r = _newton(xs, i, j, k, J, x, y, z, fs, fr)
+    return ok, True, s, t, r
+
+
 @kernel(parallel=True)
 def locate(xs, xt, start, cell, frac, status, max_walk):
     """Dual cell ``cell`` (n, 3) and local coordinates ``frac`` (n, 3) in
@@ -148,19 +164,9 @@ def locate(xs, xt, start, cell, frac, status, max_walk):
         clamped = False
         x, y, z = xt[n, 0], xt[n, 1], xt[n, 2]
         for _ in range(max_walk):
-            ok, s, t, r = _newton(xs, i, j, k, J, x, y, z, -1.0, -1.0)
+            ok, clamped, s, t, r = _local(xs, i, j, k, I, J, K, x, y, z, tol)
             if not ok:
                 break
-            # beyond the hull in i or k: the point's projection onto that face
-            fs = 0.0 if (s < -tol and i == 0) else (1.0 if (s > 1.0 + tol and i == I - 2)
-                                                    else -1.0)
-            fr = 0.0 if (r < -tol and k == 0) else (1.0 if (r > 1.0 + tol and k == K - 2)
-                                                    else -1.0)
-            clamped = fs >= 0.0 or fr >= 0.0
-            if clamped:
-                ok, s, t, r = _newton(xs, i, j, k, J, x, y, z, fs, fr)
-                if not ok:
-                    break
             # one step, along the direction the point lies farthest out
             # (diagonal steps can cycle between two cells)
             es, et, er = max(-s, s - 1.0), max(-t, t - 1.0), max(-r, r - 1.0)
@@ -183,9 +189,8 @@ def locate(xs, xt, start, cell, frac, status, max_walk):
             ni, nj, nk = i + di, (j + dj) % J, k + dk
             if clamped and ni == pi and nj == pj and nk == pk:
                 # projected onto the hull at a convex corner: outside both
-                # faces' edges; the nearer face holds it
+                # faces' edges; the nearer face (the best cell) holds it
                 found = True
-                i, j, k, s, t, r = bi, bj, bk, bs, bt, br
                 break
             pi, pj, pk = i, j, k
             i, j, k = ni, nj, nk
@@ -199,23 +204,15 @@ def locate(xs, xt, start, cell, frac, status, max_walk):
                 for jj in range(start[n, 1] - SEARCH, start[n, 1] + SEARCH + 1):
                     j = jj % J
                     for k in range(max(k0 - SEARCH, 0), min(k0 + SEARCH, K - 2) + 1):
-                        ok, s, t, r = _newton(xs, i, j, k, J, x, y, z, -1.0, -1.0)
+                        ok, hull, s, t, r = _local(xs, i, j, k, I, J, K, x, y, z, tol)
                         if not ok:
                             continue
-                        fs = 0.0 if (s < -tol and i == 0) else (
-                            1.0 if (s > 1.0 + tol and i == I - 2) else -1.0)
-                        fr = 0.0 if (r < -tol and k == 0) else (
-                            1.0 if (r > 1.0 + tol and k == K - 2) else -1.0)
-                        if fs >= 0.0 or fr >= 0.0:
-                            ok, s, t, r = _newton(xs, i, j, k, J, x, y, z, fs, fr)
-                            if not ok:
-                                continue
                         e = _excess(s, t, r)
                         if e < best:
                             best = e
                             bi, bj, bk = i, j, k
                             bs, bt, br = s, t, r
-                            clamped = fs >= 0.0 or fr >= 0.0
+                            clamped = hull
             found = best <= tol
         cell[n, 0] = bi
         cell[n, 1] = bj
