@@ -12,7 +12,7 @@ from flapcfd.io.runfile import read_record
 from flapcfd.kernels import interpolation as ki
 from flapcfd.mesh.grid import build_grid, get_level
 from flapcfd.mesh.metrics import compute_metrics
-from flapcfd.solver.run import CfdRun, make_setup, run_case
+from flapcfd.solver.run import CfdRun, initial_flow, make_setup, run_case
 from flapcfd.solver.transfer import initial_state, interpolate_cells, locate_points
 
 
@@ -147,3 +147,19 @@ def test_a_run_starts_on_another_level_from_a_smoke_flow(hoverfly_case, tmp_path
     cv_rest = cv_after_two_steps(make_setup(hoverfly_case, "coarse"))
     cv_smoke = res.CV[48]  # step 1 of the second smoke cycle
     assert abs(cv - cv_smoke) < 0.3 * abs(cv_rest - cv_smoke), (cv, cv_rest, cv_smoke)
+
+
+def test_the_same_level_and_step_restart_exactly_whatever_the_cases_default_level(
+        hoverfly_case, tmp_path):
+    # the case's own [cfd] level is coarse, the run was on smoke (a run
+    # stores its case with its level): a smoke start from it on the same
+    # step, given the case as it is (as the benchmarks do), is the
+    # checkpoint as it is
+    case = hoverfly_case.with_values(cfd={"steps_per_cycle": 48})
+    assert case.tables["cfd"]["level"] != "smoke"
+    run_case(case, level="smoke", cycles=1, out=tmp_path / "smoke.h5", progress=None)
+    rec, state, how = initial_flow(tmp_path / "smoke.h5", case, "smoke",
+                                   make_setup(case, "smoke"))
+    assert how is None
+    np.testing.assert_array_equal(state["q"], rec.state["q"])
+    np.testing.assert_array_equal(state["q_prev"], rec.state["q_prev"])

@@ -68,7 +68,8 @@ __all__ = [
 
 ProgressFn = Callable[[str], Any]
 
-#: Case keys that fix the grid: an initial flow must agree on them.
+#: Case keys that fix the grid (with the level, compared as the runs' own
+#: levels, not the cases' default ``cfd.level``): the same grid needs them equal.
 GRID_KEYS = (
     ("insect", "wing_length_mm"),
     ("insect", "mean_chord_mm"),
@@ -79,7 +80,6 @@ GRID_KEYS = (
     ("wing", "thickness_over_chord"),
     ("wing", "pitch_axis"),
     ("wing", "r1_over_R"),
-    ("cfd", "level"),
 )
 
 #: Whether this process has run a solver step (its numba kernels are loaded).
