@@ -1,6 +1,6 @@
 """The sub-iteration convergence tests of the flow solver
 (``SolverSettings.convergence``: "global", "span", "loads", and where their
-∇·u is measured, ``divergence_region``: "global", "span"; docs/solver.md,
+∇·u is measured, ``divergence_region``: "global", "span", "near"; docs/solver.md,
 "A convergence test for the loads") on the smoke grid of the hoverfly.
 
 The stopping logic is tested with scripted norms (the solver's residual,
@@ -55,7 +55,7 @@ def scripted_step(setup, state, settings, res, span, div, loads=None, span_div=N
     if loads is not None:
         patches["iterate_loads"] = lambda: np.asarray(loads(count[0]), dtype=float)
     if span_div is not None:
-        patches["span_divergence"] = lambda: span_div(count[0])
+        patches["region_divergence"] = lambda: span_div(count[0])
     s.load_state(state)
     s.settings = settings
     vars(s).update(patches)
@@ -262,8 +262,8 @@ def test_span_divergence_region_ignores_the_cut_cells_div_u(smoke):
                            loads=lambda m: [1.0 + (m % 2), 0, 0, 1.0 + (m % 2), 0, 0])
         assert (g.n_sub, g.converged) == (120, False), test
         assert (sp.n_sub, sp.converged) == (first(0.7, 1e-3), True), test
-        assert sp.div_span == pytest.approx(0.7**sp.n_sub) and sp.div_span_0 == 1.0
-        assert np.isnan(g.div_span) and np.isnan(g.div_span_0)
+        assert sp.div_region == pytest.approx(0.7**sp.n_sub) and sp.div_region_0 == 1.0
+        assert np.isnan(g.div_region) and np.isnan(g.div_region_0)
 
 
 def test_span_divergence_region_still_needs_the_span_div_u_drop(smoke):
@@ -311,12 +311,13 @@ def test_span_norms_from_the_residual_pass(smoke):
     s._qn[...] = state["q"]
     s._qnm1[...] = state["q_prev"]
     s.residual()
-    assert not s._span_fresh
-    pass_res, pass_div = s.span_residual(), s.span_divergence()
+    assert s._fresh_weight is None
+    s.settings = SolverSettings(divergence_region="span", convergence="loads")
+    pass_res, pass_div = s.span_residual(), s.region_divergence()
     s.settings = SolverSettings(divergence_region="span")
     s.residual()
-    assert s._span_fresh
-    assert (s.span_residual(), s.span_divergence()) == (pass_res, pass_div)
+    assert s._fresh_weight == "span"
+    assert (s.span_residual(), s.region_divergence()) == (pass_res, pass_div)
     w = s.span_weight()
     vol = s.metrics.vol
     dv = s._res[..., 0] / vol / s.settings.beta
@@ -330,19 +331,22 @@ def test_span_norms_from_the_residual_pass(smoke):
                                 divergence_region="span")
     info = s.step()
     assert info.converged and info.n_sub < 300
-    assert info.div_span <= 1e-3 * info.div_span_0
+    assert info.div_region <= 1e-3 * info.div_region_0
     assert info.res <= 1e-3 * info.res0
 
 
 def test_divergence_region_default_and_bad_values(hoverfly_case):
     assert SolverSettings.from_case(hoverfly_case).divergence_region == "global"
-    assert DIVERGENCE_REGIONS == ("global", "span")
+    assert DIVERGENCE_REGIONS == ("global", "span", "near")
     with pytest.raises(ValueError, match=r"divergence_region must be one of \('global', "
-                       r"'span'\), got 'tip'"):
+                       r"'span', 'near'\), got 'tip'"):
         SolverSettings(divergence_region="tip")
-    with pytest.raises(ValueError, match="divergence_region = 'span' needs divergence_norm "
-                       "= 'l2', got 'max'"):
-        SolverSettings(divergence_region="span", divergence_norm="max")
+    for region in ("span", "near"):
+        with pytest.raises(ValueError, match=f"divergence_region = '{region}' needs "
+                           "divergence_norm = 'l2', got 'max'"):
+            SolverSettings(divergence_region=region, divergence_norm="max")
+    with pytest.raises(ValueError, match="divergence_distance must be positive, got 0"):
+        SolverSettings(divergence_distance=0)
 
 
 def test_divergence_region_case_key(repo_root):
@@ -353,6 +357,75 @@ def test_divergence_region_case_key(repo_root):
     for line in ('divergence_region = "tip"', "divergence_region = 1"):
         with pytest.raises(ConfigError, match=r"cfd\.divergence_region"):
             case_from_text(_case_text(repo_root, line), "c.toml")
+    case = case_from_text(_case_text(repo_root, 'divergence_region = "near"\n'
+                                     'divergence_distance = 1.5'), "c.toml")
+    st = SolverSettings.from_case(case)
+    assert (st.divergence_region, st.divergence_distance) == ("near", 1.5)
+    for line in ("divergence_distance = 0.0", 'divergence_distance = "far"'):
+        with pytest.raises(ConfigError, match=r"cfd\.divergence_distance"):
+            case_from_text(_case_text(repo_root, line), "c.toml")
+
+
+def test_near_region_weights_the_cells_within_the_distance_of_the_wall(smoke):
+    """The near weight is 1 exactly where a centroid's distance to the
+    nearest wall face centre is within the distance (brute force), holds
+    the wall cells of the span and not the far field; its ∇·u comes from
+    the residual's pass, and equals numpy's over those cells."""
+    setup, state = smoke
+    s = setup.solver
+    m = s.metrics
+    wall = m.xi[0][s._sides[0].codes == 1]
+    assert len(wall) > 0
+    xc = m.xc.reshape(-1, 3)
+    d = np.sqrt(((xc[:, None, :] - wall[None, :, :]) ** 2).sum(-1)).min(axis=1)
+    for dist in (0.5, 2.0):
+        w = s.near_weight(dist)
+        np.testing.assert_array_equal(w.reshape(-1), (d <= dist).astype(float))
+    w = s.near_weight(0.5)
+    span = s.span_weight()
+    assert w[0][span[0] > 0].all()  # every wall cell of the span is near
+    assert not w[-1].any()  # the outer cells are not
+    s.load_state(state)
+    s.settings = SolverSettings(divergence_region="near", divergence_distance=0.5)
+    s._set_frame(s.t + s.dt)
+    s._qn[...] = state["q"]
+    s._qnm1[...] = state["q_prev"]
+    s.residual()
+    assert s._fresh_weight == "near:0.5"
+    dv = s._res[..., 0] / m.vol / s.settings.beta
+    ref = np.sqrt((w * m.vol * dv**2).sum() / (w * m.vol).sum())
+    assert s.region_divergence() == pytest.approx(ref, rel=1e-12)
+    # the same by a separate pass, from a residual that did not fill it
+    s.settings = SolverSettings()
+    s.residual()
+    s.settings = SolverSettings(divergence_region="near", divergence_distance=0.5)
+    assert s._fresh_weight is None
+    assert s.region_divergence() == pytest.approx(ref, rel=1e-12)
+
+
+def test_near_divergence_region_stops_on_the_near_cells_div_u(smoke):
+    """The ∇·u of the whole grid does not drop (the far field), the near
+    cells' does: the "near" region stops on the residual, "global" not;
+    with the span test, the span residual and the near ∇·u; a real step
+    stops with the near ∇·u dropped."""
+    setup, state = smoke
+    st = SolverSettings(residual_drop=1e-3, max_subiterations=120, divergence_region="near")
+    info = scripted_step(setup, state, st, res=FAST, span=FAST, div=FLAT, span_div=FAST)
+    assert (info.n_sub, info.converged) == (first(0.7, 1e-3), True)
+    info = scripted_step(setup, state, dataclasses.replace(st, divergence_region="global"),
+                         res=FAST, span=FAST, div=FLAT, span_div=FAST)
+    assert (info.n_sub, info.converged) == (120, False)
+    # with the span test: the span residual and the near ∇·u decide
+    span = dataclasses.replace(st, convergence="span")
+    info = scripted_step(setup, state, span, res=SLOW, span=FAST, div=FLAT, span_div=FAST)
+    assert (info.n_sub, info.converged) == (first(0.7, 1e-3), True)
+    s = setup.solver
+    s.load_state(state)
+    s.settings = SolverSettings(residual_drop=1e-3, max_subiterations=300,
+                                divergence_region="near", divergence_distance=1.0)
+    info = s.step()
+    assert info.converged and info.n_sub < 300
+    assert info.div_region <= 1e-3 * info.div_region_0 and info.res <= 1e-3 * info.res0
 
 
 # -- drop_reference_steps: the drops measured from the last steps' first norms

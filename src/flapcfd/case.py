@@ -52,6 +52,7 @@ SIGNATURE_DEFAULTS = {
     ("cfd", "mg_damping"): 1.0,
     ("cfd", "sheet_lines"): False,
     ("cfd", "drop_reference_steps"): 0,
+    ("cfd", "divergence_distance"): 2.0,
 }
 #: Tables that never enter a CFD run's flow: the case's names, the derivs
 #: pipeline's tables, and the quasi-steady model's coefficients.
@@ -229,9 +230,16 @@ CASE_SCHEMA: dict[str, Table] = {
             "divergence_region": F(
                 "str", "where that div u is measured: 'global': the whole grid; 'span': the "
                 "wing's span sections only (the cells of convergence = 'span'), so that the "
-                "collapsed cut cells beyond root and tip do not decide the stop; with every "
-                "convergence test (docs/solver.md)",
-                default="global", choices=("global", "span"),
+                "collapsed cut cells beyond root and tip do not decide the stop; 'near': the "
+                "cells within divergence_distance of the wing's surface, so that the far field "
+                "does not decide it; with every convergence "
+                "test (docs/solver.md)",
+                default="global", choices=("global", "span", "near"),
+            ),
+            "divergence_distance": F(
+                "float", "divergence_region = 'near': distance from the wing's surface, in mean "
+                "chords, of the cells whose div u is measured", default=2.0, lo=0, lo_open=True,
+                hi=1000,
             ),
             "loads_tolerance": F(
                 "float", "convergence = 'loads': largest change of the wall force and moment "

@@ -75,9 +75,10 @@ KBLOCKS = 2
 #: only, or the change of the wall loads; each together with the L2 ∇·u drop
 CONVERGENCE_TESTS = ("global", "span", "loads")
 #: where the L2 ∇·u of every convergence test is measured
-#: (``SolverSettings.divergence_region``): the whole grid, or the wing's span
-#: sections only (the cells of the ``"span"`` test)
-DIVERGENCE_REGIONS = ("global", "span")
+#: (``SolverSettings.divergence_region``): the whole grid, the wing's span
+#: sections only (the cells of the ``"span"`` test), or the cells within
+#: ``divergence_distance`` of the wing's surface
+DIVERGENCE_REGIONS = ("global", "span", "near")
 
 
 class SolverDivergence(RuntimeError):
@@ -132,6 +133,18 @@ class SolverSettings:
         test (with ``"loads"`` also in its global fallback); needs
         ``divergence_norm = "l2"`` and wall faces.  Computed in the
         residual's own pass (:func:`flapcfd.kernels.add_sources`).
+        ``"near"``: over the cells whose centroid lies within
+        ``divergence_distance`` of the wing's surface (the nearest wall
+        face centre), so that the far field, which holds most of the
+        volume-weighted ∇·u (83 % of its square on the paper grid after a
+        converged step, beyond 2.3 c̄) and converges slowest, does not
+        decide the stop (docs/solver.md, "∇·u near the wing").  With
+        ``convergence = "span"`` the span residual then takes a pass of its
+        own (the residual's pass fills the near cells' sums).
+    divergence_distance : float
+        With ``divergence_region = "near"``: the distance from the wing's
+        surface, in grid units (mean chords), of the cells whose ∇·u is
+        measured.
     loads_tolerance : float
         With ``convergence = "loads"``: the largest relative change of the
         wall force and moment per sub-iteration.
@@ -243,6 +256,7 @@ class SolverSettings:
     convergence: str = "global"
     divergence_drop: float = 0.0
     divergence_region: str = "global"
+    divergence_distance: float = 2.0
     loads_tolerance: float = 1e-4
     loads_window: int = 3
     cfl: float = 1e3
@@ -286,9 +300,12 @@ class SolverSettings:
         if self.divergence_region not in DIVERGENCE_REGIONS:
             raise ValueError(f"divergence_region must be one of {DIVERGENCE_REGIONS}, got "
                              f"{self.divergence_region!r}")
-        if self.divergence_region == "span" and self.divergence_norm != "l2":
-            raise ValueError("divergence_region = 'span' needs divergence_norm = 'l2', got "
-                             f"{self.divergence_norm!r}")
+        if self.divergence_region != "global" and self.divergence_norm != "l2":
+            raise ValueError(f"divergence_region = {self.divergence_region!r} needs "
+                             f"divergence_norm = 'l2', got {self.divergence_norm!r}")
+        if not self.divergence_distance > 0:
+            raise ValueError(f"divergence_distance must be positive, got "
+                             f"{self.divergence_distance}")
         if not 0 < self.loads_tolerance < 1:
             raise ValueError(f"loads_tolerance must lie in (0, 1), got {self.loads_tolerance}")
         if self.loads_window < 1:
@@ -350,7 +367,7 @@ class SolverSettings:
 
 #: The settings a case file's ``[cfd]`` table holds (docs/case-files.md).
 CASE_KEYS = ("beta", "max_subiterations", "residual_drop", "convergence", "divergence_drop",
-             "divergence_region", "loads_tolerance", "loads_window", "multigrid_levels",
+             "divergence_region", "divergence_distance", "loads_tolerance", "loads_window", "multigrid_levels",
              "mg_pre", "mg_post", "mg_coarse", "mg_cycle", "mg_prolong", "mg_damping",
              "sheet_lines", "drop_reference_steps")
 
@@ -373,8 +390,8 @@ class StepInfo:
     volume-weighted L2 norm of ∇·u; ``n_sub`` the number of LU-SGS updates
     done (of FAS cycles with ``multigrid_levels``, of GMRES iterations with
     ``"gmres"``); ``converged`` whether the step met the settings' convergence test.
-    ``div_span_0``/``div_span``: the L2 ∇·u over the span cells, with
-    ``divergence_region = "span"`` (else NaN).
+    ``div_region_0``/``div_region``: the L2 ∇·u over the cells of
+    ``divergence_region`` when that is not ``"global"`` (else NaN).
     """
 
     t: float
@@ -387,8 +404,8 @@ class StepInfo:
     converged: bool
     div_l2_0: float = math.nan
     div_l2: float = math.nan
-    div_span_0: float = math.nan
-    div_span: float = math.nan
+    div_region_0: float = math.nan
+    div_region: float = math.nan
 
 
 @dataclass
@@ -545,15 +562,17 @@ class FlowSolver:
         #: sub-iteration's residual evaluation (the work array then holds R*
         #: of the iterate and :meth:`iterate_loads` its loads; diagnostics)
         self.sub_monitor: Callable[[FlowSolver], None] | None = None
-        self._span_weight: Array | None = None  # made on first use ("span" test)
-        self._span_vol = 0.0
+        #: cell weights of the restricted norms and their volumes, by
+        #: region ("span", "near:<distance>"), made on first use
+        self._weights: dict[str, tuple[Array, float]] = {}
         self._span_partial = np.zeros(ni)
         self._span_divsq_partial = np.zeros(ni)
-        #: the span norms' per-slab sums of the last residual() (filled by
-        #: add_sources when the settings' test needs them, _span_fresh then)
+        #: the restricted norms' per-slab sums of the last residual() (filled
+        #: by add_sources when the settings' test needs them) and the key of
+        #: the weight they were taken with (None: not filled)
         self._wsq_partial = np.zeros(ni)
         self._wdivsq_partial = np.zeros(ni)
-        self._span_fresh = False
+        self._fresh_weight: str | None = None
         self._no_weight = np.zeros((1, 1, 1))
         self._check_convergence_test()
 
@@ -685,32 +704,62 @@ class FlowSolver:
         if test in ("span", "loads") and not any(s.has_wall for s in self._sides):
             raise ValueError(f"convergence = {test!r} needs wall faces (the wing), and this "
                              "grid's boundaries have none; use 'global'")
-        if self.settings.divergence_region == "span" and not any(s.has_wall
-                                                                  for s in self._sides):
-            raise ValueError("divergence_region = 'span' needs wall faces (the wing), and "
+        region = self.settings.divergence_region
+        if region != "global" and not any(s.has_wall for s in self._sides):
+            raise ValueError(f"divergence_region = {region!r} needs wall faces (the wing), and "
                              "this grid's boundaries have none; use 'global'")
 
-    def _needs_span_norms(self) -> bool:
-        """Whether the settings' test uses the span norms (then
-        :meth:`residual` computes them in its pass)."""
+    def _test_weight_key(self) -> str | None:
+        """The key of the cell weight the settings' test needs in the
+        residual's pass (``"span"``, ``"near:<distance>"``), None for none."""
         st = self.settings
-        return st.convergence == "span" or st.divergence_region == "span"
+        if st.divergence_region == "near":
+            return f"near:{st.divergence_distance!r}"
+        if st.convergence == "span" or st.divergence_region == "span":
+            return "span"
+        return None
+
+    def _weight(self, key: str) -> tuple[Array, float]:
+        """The cell weight (ni, nj, nk) of ``key`` and its weighted volume,
+        made on first use (the grid is rigid in the wing frame)."""
+        if key not in self._weights:
+            w = self.span_weight() if key == "span" else self.near_weight(
+                float(key.split(":", 1)[1]))
+            self._weights[key] = (w, float((w * self._vol).sum()))
+        return self._weights[key]
 
     def span_weight(self) -> Array:
         """The cell weight of the ``"span"`` convergence test (ni, nj, nk):
         1 in the span sections that hold wall faces on the imin side (the
         cells k_wall[0] <= k < k_wall[1] of the O-H grid), 0 in the cut
         sections beyond them; all ones without such a side."""
-        if self._span_weight is None:
-            w = np.zeros(self.shape)
-            side = self._sides[0]
-            if side.has_wall:
-                w[:, :, (side.codes == kn.WALL).any(axis=0)] = 1.0
-            else:
-                w[...] = 1.0
-            self._span_weight = w
-            self._span_vol = float((w * self._vol).sum())
-        return self._span_weight
+        if "span" in self._weights:
+            return self._weights["span"][0]
+        w = np.zeros(self.shape)
+        side = self._sides[0]
+        if side.has_wall:
+            w[:, :, (side.codes == kn.WALL).any(axis=0)] = 1.0
+        else:
+            w[...] = 1.0
+        return w
+
+    def near_weight(self, distance: float) -> Array:
+        """The cell weight of ``divergence_region = "near"`` (ni, nj, nk): 1
+        where the cell centroid lies within ``distance`` of the nearest
+        wall face centre (every wall side of the grid), 0 elsewhere."""
+        from scipy.spatial import cKDTree
+
+        walls = []
+        faces = (self.metrics.xi, self.metrics.xj, self.metrics.xk)
+        for s in self._sides:
+            if s.has_wall:
+                xf = np.take(faces[s.axis], -1 if s.hi else 0, axis=s.axis)
+                walls.append(xf[s.codes == kn.WALL])
+        if not walls:
+            raise ValueError("divergence_region = 'near' needs wall faces")
+        xc = self.metrics.xc
+        d = cKDTree(np.concatenate(walls)).query(xc.reshape(-1, 3))[0]
+        return (d.reshape(xc.shape[:3]) <= distance).astype(np.float64)
 
     def span_residual(self) -> float:
         """The residual norm of the work array (R* of the last
@@ -718,25 +767,33 @@ class FlowSolver:
         (Σ_span vol |r|² / Σ_span vol)^½, r = R*/vol, continuity row over β.
         From the residual's own pass when that computed it (the settings'
         test uses it), else by a pass over the work array."""
-        if self._span_fresh:
-            return math.sqrt(self._wsq_partial.sum() / self._span_vol)
-        self._span_pass()
-        return math.sqrt(self._span_partial.sum() / self._span_vol)
+        _, vol = self._weight("span")
+        if self._fresh_weight == "span":
+            return math.sqrt(self._wsq_partial.sum() / vol)
+        self._weighted_pass("span")
+        return math.sqrt(self._span_partial.sum() / vol)
 
-    def span_divergence(self) -> float:
-        """The L2 ∇·u of the work array over the span cells,
-        (Σ_span vol (∇·u)² / Σ_span vol)^½, ∇·u = R*_p/(β vol) (the norm of
-        ``divergence_region = "span"``); as :meth:`span_residual`, from the
-        residual's pass when that computed it."""
-        if self._span_fresh:
-            return math.sqrt(self._wdivsq_partial.sum() / self._span_vol)
-        self._span_pass()
-        return math.sqrt(self._span_divsq_partial.sum() / self._span_vol)
+    def region_divergence(self) -> float:
+        """The L2 ∇·u of the work array over the cells of the settings'
+        ``divergence_region`` (``"span"``: :meth:`span_weight`, ``"near"``:
+        :meth:`near_weight`), (Σ vol w (∇·u)² / Σ vol w)^½, ∇·u =
+        R*_p/(β vol); as :meth:`span_residual`, from the residual's pass
+        when that computed it."""
+        st = self.settings
+        key = (f"near:{st.divergence_distance!r}" if st.divergence_region == "near"
+               else "span")
+        _, vol = self._weight(key)
+        if self._fresh_weight == key:
+            return math.sqrt(self._wdivsq_partial.sum() / vol)
+        self._weighted_pass(key)
+        return math.sqrt(self._span_divsq_partial.sum() / vol)
 
-    def _span_pass(self) -> None:
-        """Both span norms' per-slab sums of the work array, by a pass."""
-        kn.weighted_residual_norm(self._res, self._vol, self.span_weight(), self.settings.beta,
-                                  self._span_partial, self._span_divsq_partial)
+    def _weighted_pass(self, key: str) -> None:
+        """Both restricted norms' per-slab sums of the work array with the
+        weight ``key``, by a pass."""
+        kn.weighted_residual_norm(self._res, self._vol, self._weight(key)[0],
+                                  self.settings.beta, self._span_partial,
+                                  self._span_divsq_partial)
 
     def iterate_loads(self) -> Array:
         """Force and moment (6,) on the wall faces of the current iterate,
@@ -882,13 +939,13 @@ class FlowSolver:
         kn.add_i_fluxes(q, g, xcg, Si, Wi, self._res, li, st.beta, self.nu, st.omega, muscl,
                         c[0], c[1])
         rdt = 0.0 if self.steady else 1.0 / self.dt
-        span = self._needs_span_norms()
-        w = self.span_weight() if span else self._no_weight
+        key = self._test_weight_key()
+        w = self._weight(key)[0] if key is not None else self._no_weight
         kn.add_sources(q, self._qn, self._qnm1, self._vol, self._src, self._has_src,
                        self._Om, rdt, li, lj, lk, 1.0 / st.cfl, st.beta, self._res, self._diag,
-                       self._sq_partial, self._div_partial, self._divsq_partial, w, span,
-                       self._wsq_partial, self._wdivsq_partial)
-        self._span_fresh = span
+                       self._sq_partial, self._div_partial, self._divsq_partial, w,
+                       key is not None, self._wsq_partial, self._wdivsq_partial)
+        self._fresh_weight = key
         return (math.sqrt(self._sq_partial.sum() / self._vol_total),
                 float(self._div_partial.max()),
                 math.sqrt(self._divsq_partial.sum() / self._vol_total))
@@ -1123,7 +1180,7 @@ class FlowSolver:
         n_sub = 0
         converged = False
         use_l2 = st.divergence_norm == "l2"
-        div_span = st.divergence_region == "span"
+        div_region = st.divergence_region != "global"
         test = st.convergence
         drop, ddrop = st.residual_drop, st.div_drop
         loads_prev: Array | None = None
@@ -1139,11 +1196,11 @@ class FlowSolver:
                     self.sub_history.append((res, dl))
                 if self.sub_monitor is not None:
                     self.sub_monitor(self)
-                if div_span:
-                    ds = self.span_divergence()
+                if div_region:
+                    ds = self.region_divergence()
                 if m == 0:
                     res0, div0, dl0, ds0 = res, div, dl, ds
-                if div_span:
+                if div_region:
                     d, d0 = ds, ds0
                 else:
                     d, d0 = (dl, dl0) if use_l2 else (div, div0)
@@ -1181,7 +1238,7 @@ class FlowSolver:
         self.check_finite()
         return StepInfo(t=self.t, step=self.step_count, n_sub=n_sub, res0=res0, res=res,
                         div0=div0, div=div, converged=bool(converged), div_l2_0=dl0,
-                        div_l2=dl, div_span_0=ds0, div_span=ds)
+                        div_l2=dl, div_region_0=ds0, div_region=ds)
 
     def loads(self) -> tuple[Array, Array]:
         """Force and moment about the wing-frame origin (the hinge) that the
