@@ -31,13 +31,15 @@ def _jobs(quick: bool, levels: str) -> list[list[str]]:
     if not quick:
         return [["bench_grid.py"], ["bench_run.py"], ["bench_solver_kernels.py"],
                 ["subiter_convergence.py", "--level", "coarse", "--quiet"],
-                ["converged_beat.py"], ["bench_flight.py", "--levels", "smoke,coarse"]]
+                ["converged_beat.py"], ["profile_cycle.py", "--level", "coarse"],
+                ["bench_flight.py", "--levels", "smoke,coarse"]]
     jobs = [["bench_grid.py", "--repeat", "1"],
             ["bench_run.py", "--levels", levels, "--steps", "3"],
             ["bench_solver_kernels.py", "--sizes", "24x32x24,48x64x48", "--repeat", "2"]]
     jobs += [["subiter_convergence.py", "--level", lv, "--steps", "8", "--quiet"]
              for lv in levels.split(",")]
     jobs.append(["converged_beat.py", "--levels", levels, "--steps", "8"])
+    jobs.append(["profile_cycle.py", "--level", levels.split(",")[0], "--steps", "2"])
     jobs += [["bench_flight.py", "--levels", "smoke"]]
     return jobs
 
