@@ -37,6 +37,7 @@ import argparse
 import os
 import subprocess
 import sys
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -60,6 +61,9 @@ class Job:
     keys: dict[str, dict[str, Any]] = field(default_factory=dict)
     cycles: int = 10
     initial_flow: str = ""
+    #: a hover job whose run this one continues (its beats come first in
+    #: the tables and figures; set with ``initial_flow`` its run file)
+    continues: str = ""
 
 
 def _axis(a: float) -> dict[str, dict[str, Any]]:
@@ -144,7 +148,7 @@ PAPER_HOVER = _converged_hover("paper", 384, 3, "hover/hover-medium-spc96-fas.h5
 #: wall time.
 PAPER_HOVER_NEAR = Job("hover-paper-spc384-fas-near", "hover", "cases/hoverfly.toml", "paper",
                        {"cfd": {**PAPER_HOVER.keys["cfd"], "divergence_region": "near"}}, 2,
-                       "hover/hover-paper-spc384-fas.h5")
+                       "hover/hover-paper-spc384-fas.h5", continues=PAPER_HOVER.name)
 
 #: The queue, in the order it is worked through: the three-point pipeline
 #: per pitch axis on smoke and the sensitivity to the planform's r̂1 (shape
@@ -254,6 +258,8 @@ def _hover_run(workdir: Path, job: Job) -> tuple[Any, list[Any], list[Any]] | No
     """A hover job's run record, its beat means of C_V, C_H, C_M and their
     periodic limits (from beat 2 on: the first beat from rest is the
     impulsive start), or ``None`` before its first beat."""
+    import numpy as np
+
     from flapcfd.io.runfile import read_record
     from flapcfd.results import cycle_means
     from flapcfd.settling import estimate_limit
@@ -262,11 +268,19 @@ def _hover_run(workdir: Path, job: Job) -> tuple[Any, list[Any], list[Any]] | No
     if job.kind != "hover" or not path.exists():
         return None
     rec = read_record(path)
+    if job.continues:  # the beats of the run it continues come first
+        before = read_record(workdir / "hover" / f"{job.continues}.h5")
+        rec = dataclasses.replace(rec, history={
+            k: np.concatenate([before.history[k], v]) for k, v in rec.history.items()})
     means = [cycle_means(rec.history[k], rec.steps_per_cycle) for k in ("CV", "CH", "CM")]
     n = len(means[0])
     if n == 0:
         return None
     return rec, means, [estimate_limit(m[1:] if n > 2 else m) for m in means]
+
+
+def _has_run(workdir: Path, job: Job) -> bool:
+    return (workdir / "hover" / f"{job.name}.h5").exists()
 
 
 def table(workdir: Path) -> None:
@@ -308,7 +322,8 @@ def _hover_rows(workdir: Path) -> list[dict[str, Any]]:
     import numpy as np
 
     rows = []
-    for job in (*CONVERGED_HOVER, PAPER_HOVER):
+    for job in (*CONVERGED_HOVER, PAPER_HOVER_NEAR if _has_run(workdir, PAPER_HOVER_NEAR)
+                else PAPER_HOVER):
         found = _hover_run(workdir, job)
         if found is None or len(found[1][0]) < 3:
             continue
@@ -426,7 +441,8 @@ def time_courses(workdir: Path, figure: Path | None) -> None:
     import numpy as np
 
     runs = []
-    for job in (*CONVERGED_HOVER, PAPER_HOVER):
+    for job in (*CONVERGED_HOVER, PAPER_HOVER_NEAR if _has_run(workdir, PAPER_HOVER_NEAR)
+                else PAPER_HOVER):
         found = _hover_run(workdir, job)
         if found is None:
             continue
