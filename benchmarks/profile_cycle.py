@@ -22,7 +22,9 @@ import argparse
 import collections
 import dataclasses
 import os
+import sys
 import time
+from pathlib import Path
 from typing import Any, Callable
 
 import numba
@@ -32,22 +34,13 @@ from flapcfd.case import load_case
 from flapcfd.solver import flow, multigrid
 from flapcfd.solver.run import initial_flow, make_setup
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from subiter_convergence import setting_value  # noqa: E402
+
 METHODS = ("residual", "_sweep", "_sheet_relax", "_boundaries_and_gradients", "_blocks")
 KERNELS = ("add_jk_fluxes", "add_i_fluxes", "add_sources", "cell_gradients", "fill_ghosts",
            "fill_ghost_gradients", "wall_pressure", "apply_update", "jline_sheet_relax")
 TRANSFERS = ("restrict_mean", "fas_forcing", "prolong_correction")
-
-
-def _value(text: str) -> Any:
-    low = text.lower()
-    if low in ("true", "false"):
-        return low == "true"
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return text
 
 
 class Timers:
@@ -107,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
         s.load_state(state)
         print(f"initial flow {a.start}: {how or 'the checkpoint as it is'}")
     over = dict(kv.split("=", 1) for kv in a.set)
-    s.settings = dataclasses.replace(s.settings, **{k: _value(v) for k, v in over.items()})
+    s.settings = dataclasses.replace(s.settings, **{k: setting_value(v) for k, v in over.items()})
     timers = Timers()
     instrument(timers, s.shape)
     s.step()  # warm-up: compilation or numba's cache

@@ -4,7 +4,8 @@ queue of runs worked through one after another, resumable.
     python -m tools.fidelity_study run [--only NAME,...] [--list]
     python -m tools.fidelity_study table
     python -m tools.fidelity_study space-time [--figure docs/figures/space-time.png]
-    python -m tools.fidelity_study time-courses [--figure docs/figures/hover-time-courses-converged.png]
+    python -m tools.fidelity_study time-courses \
+        [--figure docs/figures/hover-time-courses-converged.png]
 
 ``run`` works through :data:`JOBS` in order, each in its own process: a
 *hover* job is one ``flapcfd run`` of a case variant at the published
@@ -35,9 +36,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import dataclasses
 import subprocess
 import sys
-import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -61,8 +62,8 @@ class Job:
     keys: dict[str, dict[str, Any]] = field(default_factory=dict)
     cycles: int = 10
     initial_flow: str = ""
-    #: a hover job whose run this one continues (its beats come first in
-    #: the tables and figures; set with ``initial_flow`` its run file)
+    #: a hover job whose run this one continues: its run file is the initial
+    #: flow, its beats come first in the tables and figures
     continues: str = ""
 
 
@@ -142,13 +143,13 @@ PAPER_HOVER = _converged_hover("paper", 384, 3, "hover/hover-medium-spc96-fas.h5
 
 #: The paper hover continued (beats 4 and 5) from PAPER_HOVER's checkpoint,
 #: its ∇·u measured within 2 c̄ of the wing (``divergence_region = "near"``:
-#: the far field held 83 % of the volume-weighted ∇·u and set 13 of the
-#: cycles at the beat's start where 7 suffice for the loads; docs/solver.md,
+#: the far field held 83 % of the volume-weighted ∇·u; 7 cycles instead of
+#: 13 at the beat's start, 8.0 against 8.7 over a beat; docs/solver.md,
 #: "∇·u near the wing"): the periodic limit, and the converged paper beat's
 #: wall time.
 PAPER_HOVER_NEAR = Job("hover-paper-spc384-fas-near", "hover", "cases/hoverfly.toml", "paper",
                        {"cfd": {**PAPER_HOVER.keys["cfd"], "divergence_region": "near"}}, 2,
-                       "hover/hover-paper-spc384-fas.h5", continues=PAPER_HOVER.name)
+                       continues=PAPER_HOVER.name)
 
 #: The queue, in the order it is worked through: the three-point pipeline
 #: per pitch axis on smoke and the sensitivity to the planform's r̂1 (shape
@@ -219,8 +220,9 @@ def command(job: Job, workdir: Path) -> list[str]:
             cmd += ["--checkpoint-every", "8"]
         if out.exists():
             return cmd + ["--restart", str(out)]
-        if job.initial_flow:
-            cmd += ["--initial-flow", str(workdir / job.initial_flow)]
+        flow = job.initial_flow or (f"hover/{job.continues}.h5" if job.continues else "")
+        if flow:
+            cmd += ["--initial-flow", str(workdir / flow)]
         return cmd + ["--out", str(out)]
     out = workdir / "pipelines" / f"{job.name}.h5"
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -279,8 +281,12 @@ def _hover_run(workdir: Path, job: Job) -> tuple[Any, list[Any], list[Any]] | No
     return rec, means, [estimate_limit(m[1:] if n > 2 else m) for m in means]
 
 
-def _has_run(workdir: Path, job: Job) -> bool:
-    return (workdir / "hover" / f"{job.name}.h5").exists()
+def _converged_hovers(workdir: Path) -> tuple[Job, ...]:
+    """The converged hover jobs of the space/time study and the paper
+    level's (its continuation, which reads as the whole run, once it
+    exists)."""
+    near = (workdir / "hover" / f"{PAPER_HOVER_NEAR.name}.h5").exists()
+    return (*CONVERGED_HOVER, PAPER_HOVER_NEAR if near else PAPER_HOVER)
 
 
 def table(workdir: Path) -> None:
@@ -322,8 +328,7 @@ def _hover_rows(workdir: Path) -> list[dict[str, Any]]:
     import numpy as np
 
     rows = []
-    for job in (*CONVERGED_HOVER, PAPER_HOVER_NEAR if _has_run(workdir, PAPER_HOVER_NEAR)
-                else PAPER_HOVER):
+    for job in _converged_hovers(workdir):
         found = _hover_run(workdir, job)
         if found is None or len(found[1][0]) < 3:
             continue
@@ -441,8 +446,7 @@ def time_courses(workdir: Path, figure: Path | None) -> None:
     import numpy as np
 
     runs = []
-    for job in (*CONVERGED_HOVER, PAPER_HOVER_NEAR if _has_run(workdir, PAPER_HOVER_NEAR)
-                else PAPER_HOVER):
+    for job in _converged_hovers(workdir):
         found = _hover_run(workdir, job)
         if found is None:
             continue

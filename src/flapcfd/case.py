@@ -232,8 +232,7 @@ CASE_SCHEMA: dict[str, Table] = {
                 "wing's span sections only (the cells of convergence = 'span'), so that the "
                 "collapsed cut cells beyond root and tip do not decide the stop; 'near': the "
                 "cells within divergence_distance of the wing's surface, so that the far field "
-                "does not decide it; with every convergence "
-                "test (docs/solver.md)",
+                "does not decide it; with every convergence test (docs/solver.md)",
                 default="global", choices=("global", "span", "near"),
             ),
             "divergence_distance": F(

@@ -367,9 +367,9 @@ class SolverSettings:
 
 #: The settings a case file's ``[cfd]`` table holds (docs/case-files.md).
 CASE_KEYS = ("beta", "max_subiterations", "residual_drop", "convergence", "divergence_drop",
-             "divergence_region", "divergence_distance", "loads_tolerance", "loads_window", "multigrid_levels",
-             "mg_pre", "mg_post", "mg_coarse", "mg_cycle", "mg_prolong", "mg_damping",
-             "sheet_lines", "drop_reference_steps")
+             "divergence_region", "divergence_distance", "loads_tolerance", "loads_window",
+             "multigrid_levels", "mg_pre", "mg_post", "mg_coarse", "mg_cycle", "mg_prolong",
+             "mg_damping", "sheet_lines", "drop_reference_steps")
 
 
 def _loads_within(loads: Array, before: Array, tol: float) -> bool:
@@ -713,11 +713,15 @@ class FlowSolver:
         """The key of the cell weight the settings' test needs in the
         residual's pass (``"span"``, ``"near:<distance>"``), None for none."""
         st = self.settings
-        if st.divergence_region == "near":
-            return f"near:{st.divergence_distance!r}"
-        if st.convergence == "span" or st.divergence_region == "span":
-            return "span"
-        return None
+        if st.divergence_region != "global":
+            return self._region_key()
+        return "span" if st.convergence == "span" else None
+
+    def _region_key(self) -> str:
+        """The weight key of the settings' ``divergence_region`` (not
+        ``"global"``)."""
+        st = self.settings
+        return f"near:{st.divergence_distance!r}" if st.divergence_region == "near" else "span"
 
     def _weight(self, key: str) -> tuple[Array, float]:
         """The cell weight (ni, nj, nk) of ``key`` and its weighted volume,
@@ -733,8 +737,6 @@ class FlowSolver:
         1 in the span sections that hold wall faces on the imin side (the
         cells k_wall[0] <= k < k_wall[1] of the O-H grid), 0 in the cut
         sections beyond them; all ones without such a side."""
-        if "span" in self._weights:
-            return self._weights["span"][0]
         w = np.zeros(self.shape)
         side = self._sides[0]
         if side.has_wall:
@@ -779,9 +781,7 @@ class FlowSolver:
         :meth:`near_weight`), (Σ vol w (∇·u)² / Σ vol w)^½, ∇·u =
         R*_p/(β vol); as :meth:`span_residual`, from the residual's pass
         when that computed it."""
-        st = self.settings
-        key = (f"near:{st.divergence_distance!r}" if st.divergence_region == "near"
-               else "span")
+        key = self._region_key()
         _, vol = self._weight(key)
         if self._fresh_weight == key:
             return math.sqrt(self._wdivsq_partial.sum() / vol)
