@@ -141,15 +141,21 @@ PAPER_HOVER = _converged_hover("paper", 384, 3, "hover/hover-medium-spc96-fas.h5
                                multigrid_levels=5, max_subiterations=200,
                                drop_reference_steps=96)
 
-#: The paper hover continued (beats 4 and 5) from PAPER_HOVER's checkpoint,
+#: The paper hover continued (beats 4 to 8) from PAPER_HOVER's checkpoint,
 #: its ∇·u measured within 2 c̄ of the wing (``divergence_region = "near"``:
 #: the far field held 83 % of the volume-weighted ∇·u; 7 cycles instead of
 #: 13 at the beat's start, 8.0 against 8.7 over a beat; docs/solver.md,
 #: "∇·u near the wing"): the periodic limit, and the converged paper beat's
 #: wall time.
 PAPER_HOVER_NEAR = Job("hover-paper-spc384-fas-near", "hover", "cases/hoverfly.toml", "paper",
-                       {"cfd": {**PAPER_HOVER.keys["cfd"], "divergence_region": "near"}}, 2,
+                       {"cfd": {**PAPER_HOVER.keys["cfd"], "divergence_region": "near"}}, 5,
                        continues=PAPER_HOVER.name)
+
+#: The whole pipeline on coarse with every step converged, as
+#: ``make run CASE=cases/hoverfly-converged.toml LEVEL=coarse`` runs it (the
+#: same ``derivs run`` command; its wall time beside the shipped solver's).
+PIPELINE_COARSE_CONVERGED = Job("pipeline-coarse-converged", "pipeline",
+                                "cases/hoverfly-converged.toml", "coarse")
 
 #: The queue, in the order it is worked through: the three-point pipeline
 #: per pitch axis on smoke and the sensitivity to the planform's r̂1 (shape
@@ -157,8 +163,10 @@ PAPER_HOVER_NEAR = Job("hover-paper-spc384-fas-near", "hover", "cases/hoverfly.t
 #: (docs/model-choices.md), the time-step series on smoke, the pitch-axis
 #: hover on coarse, the time step on coarse (shipped sub-iterations); then
 #: the converged space/time series interleaved with the coarse three-point
-#: pipelines at 0.4 and 0.2 c, the paper level's hover and its continuation,
-#: the coarse pipelines at 0.3 and 0.5 c and the coarse sensitivity.
+#: pipelines at 0.4 and 0.2 c, the paper level's hover,
+#: the coarse pipelines at 0.3 and 0.5 c, the paper hover's continuation
+#: (beats 4-8), the whole coarse pipeline with every step converged, and the
+#: coarse sensitivity.
 JOBS: tuple[Job, ...] = (
     *(Job(f"pipeline3-smoke-axis{a}", "pipeline", "cases/hoverfly-3point.toml", "smoke",
           _axis(a)) for a in (0.2, 0.4, 0.3, 0.5)),
@@ -175,8 +183,9 @@ JOBS: tuple[Job, ...] = (
     _pipeline3_coarse(0.2),
     *CONVERGED_HOVER[5:],
     PAPER_HOVER,
-    PAPER_HOVER_NEAR,
     *(_pipeline3_coarse(a) for a in (0.3, 0.5)),
+    PAPER_HOVER_NEAR,
+    PIPELINE_COARSE_CONVERGED,
     *_sensitivity("coarse"),
 )
 
