@@ -32,6 +32,7 @@ def _jobs(quick: bool, levels: str) -> list[list[str]]:
         return [["bench_grid.py"], ["bench_run.py"], ["bench_solver_kernels.py"],
                 ["subiter_convergence.py", "--level", "coarse", "--quiet"],
                 ["converged_beat.py"], ["profile_cycle.py", "--level", "coarse"],
+                ["roofline.py", "--level", "coarse"],
                 ["bench_flight.py", "--levels", "smoke,coarse"]]
     jobs = [["bench_grid.py", "--repeat", "1"],
             ["bench_run.py", "--levels", levels, "--steps", "3"],
@@ -40,6 +41,7 @@ def _jobs(quick: bool, levels: str) -> list[list[str]]:
              for lv in levels.split(",")]
     jobs.append(["converged_beat.py", "--levels", levels, "--steps", "8"])
     jobs.append(["profile_cycle.py", "--level", levels.split(",")[0], "--steps", "2"])
+    jobs.append(["roofline.py", "--level", "coarse", "--steps", "1"])
     jobs += [["bench_flight.py", "--levels", "smoke"]]
     return jobs
 
