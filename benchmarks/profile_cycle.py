@@ -82,6 +82,23 @@ def instrument(timers: Timers, fine_shape: tuple[int, ...]) -> None:
         setattr(multigrid, t, timers.wrap(getattr(multigrid, t), f"transfer {t}"))
 
 
+def solver_from(case_path: str, level: str, start: str | None, sets: list[str],
+                threads: int = 0) -> Any:
+    """The case's solver on ``level`` (``threads`` numba threads, 0: all),
+    from ``start``'s checkpoint if given, its settings with the KEY=VALUE
+    overrides ``sets``."""
+    case = load_case(case_path)
+    setup = make_setup(case, level, threads=threads)
+    s = setup.solver
+    if start:
+        _, state, how = initial_flow(start, case, level, setup)
+        s.load_state(state)
+        print(f"initial flow {start}: {how or 'the checkpoint as it is'}")
+    over = dict(kv.split("=", 1) for kv in sets)
+    s.settings = dataclasses.replace(s.settings, **{k: setting_value(v) for k, v in over.items()})
+    return s
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", default="cases/hoverfly.toml")
@@ -92,15 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="SolverSettings override (repeatable)")
     a = ap.parse_args(argv)
-    case = load_case(a.case)
-    setup = make_setup(case, a.level)
-    s = setup.solver
-    if a.start:
-        _, state, how = initial_flow(a.start, case, a.level, setup)
-        s.load_state(state)
-        print(f"initial flow {a.start}: {how or 'the checkpoint as it is'}")
-    over = dict(kv.split("=", 1) for kv in a.set)
-    s.settings = dataclasses.replace(s.settings, **{k: setting_value(v) for k, v in over.items()})
+    s = solver_from(a.case, a.level, a.start, a.set)
     timers = Timers()
     instrument(timers, s.shape)
     s.step()  # warm-up: compilation or numba's cache

@@ -82,13 +82,11 @@ import numpy as np  # noqa: E402
 from numba import njit, prange  # noqa: E402
 
 import flapcfd.kernels as kn  # noqa: E402
-from flapcfd.case import load_case  # noqa: E402
 from flapcfd.kernels.codes import CUT, DIRICHLET, FARFIELD, PERIODIC, WALL  # noqa: E402
 from flapcfd.solver import flow  # noqa: E402
-from flapcfd.solver.run import initial_flow, make_setup  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from subiter_convergence import setting_value  # noqa: E402
+from profile_cycle import solver_from  # noqa: E402
 
 P = kn.PAD
 KERNELS = ("add_jk_fluxes", "add_i_fluxes", "add_sources", "cell_gradients", "fill_ghosts",
@@ -838,15 +836,8 @@ def main(argv: list[str] | None = None) -> int:
           f"(fma): one FMA per core and cycle (a core with two FMA ports would double "
           f"it); flags seen: {' '.join(cpu['flags'])}")
 
-    case = load_case(a.case)
-    setup = make_setup(case, a.level, threads=a.threads)
-    s = setup.solver
-    if a.start:
-        _, state, how = initial_flow(a.start, case, a.level, setup)
-        s.load_state(state)
-        print(f"\ninitial flow {a.start}: {how or 'the checkpoint as it is'}")
-    over = dict(kv.split("=", 1) for kv in a.set)
-    s.settings = dataclasses.replace(s.settings, **{k: setting_value(v) for k, v in over.items()})
+    print()
+    s = solver_from(a.case, a.level, a.start, a.set, a.threads)
     mg = s.multigrid()
     solvers = mg.levels if mg is not None else [s]
     levels = {tuple(x._q.shape[:3]): m for m, x in enumerate(solvers)}
