@@ -99,15 +99,21 @@ def solver_from(case_path: str, level: str, start: str | None, sets: list[str],
     return s
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--case", default="cases/hoverfly.toml")
+def solver_arguments(ap: argparse.ArgumentParser, case: str, steps: int) -> None:
+    """The options :func:`solver_from` takes (--case, --level, --start,
+    --set) and --steps, with these defaults."""
+    ap.add_argument("--case", default=case)
     ap.add_argument("--level", default="coarse")
     ap.add_argument("--start", help="a run file whose checkpoint (end of a cycle) the steps "
                     "start from (default: the impulsive start)")
-    ap.add_argument("--steps", type=int, default=6)
+    ap.add_argument("--steps", type=int, default=steps)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="SolverSettings override (repeatable)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    solver_arguments(ap, "cases/hoverfly.toml", 6)
     a = ap.parse_args(argv)
     s = solver_from(a.case, a.level, a.start, a.set)
     timers = Timers()

@@ -86,7 +86,7 @@ from flapcfd.kernels.codes import CUT, DIRICHLET, FARFIELD, PERIODIC, WALL  # no
 from flapcfd.solver import flow  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from profile_cycle import solver_from  # noqa: E402
+from profile_cycle import solver_arguments, solver_from  # noqa: E402
 
 P = kn.PAD
 KERNELS = ("add_jk_fluxes", "add_i_fluxes", "add_sources", "cell_gradients", "fill_ghosts",
@@ -780,15 +780,9 @@ def figure(path: str, points: list[dict[str, Any]], bw: dict[str, float], peak: 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--case", default="cases/hoverfly-converged.toml")
-    ap.add_argument("--level", default="coarse")
-    ap.add_argument("--start", help="a run file whose checkpoint (end of a cycle) the steps "
-                    "start from (default: the impulsive start)")
-    ap.add_argument("--steps", type=int, default=2)
+    solver_arguments(ap, "cases/hoverfly-converged.toml", 2)
     ap.add_argument("--threads", type=int, default=0,
                     help="the solver's numba threads (0: the whole pool)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="SolverSettings override (repeatable)")
     ap.add_argument("--stream-n", type=int, default=25, help="log2 of the STREAM array length")
     ap.add_argument("--stream-repeat", type=int, default=10)
     ap.add_argument("--l3-n", type=int, default=22,
