@@ -191,7 +191,9 @@ class SolverSettings:
         (the same linearisation with every i line, wall to far field,
         solved as a block-tridiagonal system inside a symmetric
         Gauss–Seidel over the lines, kblocks ordering, ``sweep`` ignored;
-        :mod:`flapcfd.kernels.lines`).
+        :mod:`flapcfd.kernels.lines`; on the paper grid it diverges, the
+        error growing in the span's wall cells, with FAS and without:
+        docs/solver.md, "Where a paper step's last cycles go").
         ``"gmres"``: Jacobian-free Newton–Krylov: per Newton update a
         right-preconditioned GMRES on J δq = −R* (J v by a finite
         difference of R*, in the norm of the convergence test), the
