@@ -23,6 +23,11 @@ evaluations and sweeps (a LU-SGS sub-iteration: one of each).  The per-step "rat
 (res/res0)^(1/n_sub), the mean residual reduction per sub-iteration.
 ``--reference K`` adds per variant the mean and largest |ΔC_V|, |ΔC_H|,
 |ΔC_M| per step against variant K (0: the --set run, 1: the first --variant).
+``--regions`` prints per step, after every sub-iteration (cycle), where the
+residual and the test's ∇·u sit: their norms over the cut sections beyond
+root and tip and over the span, each split into the wall layer i = 0, the
+layers i = 1–3, 4–15 and the rest, relative to the step's first norms
+(regions holding at least 3 % of either square; not with ``--interleave``).
 """
 
 from __future__ import annotations
@@ -58,18 +63,75 @@ def _row(info):
             info.div_l2 / info.div_l2_0, info.converged, rate)
 
 
-def _run(setup, s, state, settings, n, quiet, history):
+I_BANDS = (0, 1, 4, 16)
+
+
+def region_masks(s) -> dict[str, np.ndarray]:
+    """Cell masks of the regions of ``--regions``: (root cut, span, tip cut)
+    × the i bands starting at :data:`I_BANDS`."""
+    ni = s.shape[0]
+    k0, k1 = s._k_wall
+    out = {}
+    for kname, ks in (("root", slice(0, k0)), ("span", slice(k0, k1)), ("tip", slice(k1, None))):
+        for a, b in zip(I_BANDS, (*I_BANDS[1:], ni)):
+            m = np.zeros(s.shape, bool)
+            m[a:b, :, ks] = True
+            out[f"{kname} i{a}-{b - 1}"] = m
+    return out
+
+
+class RegionMonitor:
+    """The ``sub_monitor`` of ``--regions``: after each residual evaluation,
+    the squares of the residual per unit volume and of the test's ∇·u (its
+    region's weight) summed over each region."""
+
+    def __init__(self, s) -> None:
+        self.masks = region_masks(s)
+        st = s.settings
+        self.weight = (s.near_weight(st.divergence_distance) if st.divergence_region == "near"
+                       else s.span_weight() if st.divergence_region == "span"
+                       else np.ones(s.shape))
+        self.rows: list[tuple[float, float, dict[str, tuple[float, float]]]] = []
+
+    def __call__(self, s) -> None:
+        vol, beta = s._vol, s.settings.beta
+        r = s._res / vol[..., None]
+        r[..., 0] /= beta
+        w = vol * (r * r).sum(-1)
+        d = s._res[..., 0] / (beta * vol)
+        dw = self.weight * vol * d * d
+        self.rows.append((float(w.sum()), float(dw.sum()),
+                          {k: (float(w[m].sum()), float(dw[m].sum()))
+                           for k, m in self.masks.items()}))
+
+    def report(self) -> str:
+        """One line per sub-iteration: the norms relative to the first."""
+        w0, d0, _ = self.rows[0]
+        lines = []
+        for m, (w, d, reg) in enumerate(self.rows):
+            parts = [f"{k} {np.sqrt(a / w0):.1e}/{np.sqrt(b / d0):.1e}" for k, (a, b) in reg.items()
+                     if a > 0.03 * w or b > 0.03 * d]
+            lines.append(f"    {m:3d} res {np.sqrt(w / w0):.2e} div {np.sqrt(d / d0):.2e} | "
+                         + ", ".join(parts))
+        return "\n".join(lines)
+
+
+def _run(setup, s, state, settings, n, quiet, history, regions=False):
     """Run ``n`` steps from ``state`` with ``settings``; per-step rows,
     coefficients, the sub-iteration count and the wall time."""
     if state is not None:
         s.load_state(state)
     s.settings = settings
     s.sub_history = [] if history else None
+    mon = RegionMonitor(s) if regions else None
+    s.sub_monitor = mon
     rows, coef, hist = [], [], []
     t0 = time.perf_counter()
     for _ in range(n):
         if history:
             s.sub_history.clear()
+        if mon is not None:
+            mon.rows.clear()
         info = s.step()
         F, M = s.loads()
         cv, ch, cm = setup.coefficients(s.t, F, M)
@@ -83,7 +145,12 @@ def _run(setup, s, state, settings, n, quiet, history):
                   f"max-div {info.div / info.div0:.2e} L2-div {info.div_l2 / info.div_l2_0:.2e} "
                   f"conv {int(info.converged)} rate {rows[-1][5]:.4f} "
                   f"CV {cv:+.4f} CH {ch:+.4f} CM {cm:+.4f}", flush=True)
+        if mon is not None:
+            print("    after sub-it. k: residual / test's ∇·u relative to the step's first; "
+                  "per region (3 % of either square or more) the same\n" + mon.report(),
+                  flush=True)
     wall = time.perf_counter() - t0
+    s.sub_monitor = None
     return np.array(rows, dtype=float), np.array(coef), wall, hist
 
 
@@ -124,8 +191,8 @@ def main() -> None:
     ap.add_argument("--level", default="smoke")
     ap.add_argument("--steps", type=int, default=0, help="0: one cycle")
     ap.add_argument("--skip", type=int, default=0,
-                    help="first run this many steps with the --set settings (not measured), so that "
-                    "the measured steps start from a converged step")
+                    help="first run this many steps with the --set settings (not measured), "
+                    "so that the measured steps start from a converged step")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="SolverSettings override")
     ap.add_argument("--variant", action="append", default=[], metavar="KEY=VALUE[,KEY=VALUE]",
@@ -138,6 +205,9 @@ def main() -> None:
     ap.add_argument("--restart", help="start from this run file's flow at the end of a cycle "
                     "(another level's or time step's is carried over)")
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--regions", action="store_true",
+                    help="print per step and sub-iteration where the residual and the test's "
+                    "del.u sit (root cut, span, tip cut x i bands); not with --interleave")
     ap.add_argument("--reference", type=int, metavar="K",
                     help="compare every variant's loads step by step with variant K (0: the "
                     "--set run)")
@@ -146,6 +216,8 @@ def main() -> None:
                     "that a changing machine load spreads over all of them; timings then "
                     "compare better")
     a = ap.parse_args()
+    if a.regions and a.interleave:
+        ap.error("--regions works on the sequential runs; leave out --interleave")
     case = load_case(a.case)
     setup = make_setup(case, a.level)
     s = setup.solver
@@ -164,7 +236,8 @@ def main() -> None:
     variants = [("base", base)]
     for v in a.variant:
         kv = dict(x.split("=", 1) for x in v.split(","))
-        variants.append((v, dataclasses.replace(base, **{k: setting_value(x) for k, x in kv.items()})))
+        over_v = {k: setting_value(x) for k, x in kv.items()}
+        variants.append((v, dataclasses.replace(base, **over_v)))
     n = a.steps or setup.steps_per_cycle
     print(f"level {a.level} cells {s.shape} dt {s.dt:.4g} from step {s.step_count} "
           f"settings {base}")
@@ -179,7 +252,7 @@ def main() -> None:
                 s.settings = dataclasses.replace(st, max_subiterations=2)
                 s.step()
             print(f"--- {name}: {st}", flush=True)
-            results.append(_run(setup, s, state, st, n, a.quiet, bool(a.history)))
+            results.append(_run(setup, s, state, st, n, a.quiet, bool(a.history), a.regions))
     for (name, st), (r, c, wall, hist) in zip(variants, results):
         s.settings = st
         for m, h in enumerate(hist):
