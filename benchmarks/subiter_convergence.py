@@ -87,10 +87,8 @@ class RegionMonitor:
 
     def __init__(self, s) -> None:
         self.masks = region_masks(s)
-        st = s.settings
-        self.weight = (s.near_weight(st.divergence_distance) if st.divergence_region == "near"
-                       else s.span_weight() if st.divergence_region == "span"
-                       else np.ones(s.shape))
+        self.weight = (np.ones(s.shape) if s.settings.divergence_region == "global"
+                       else s._weight(s._region_key())[0])  # the solver's own, cached
         self.rows: list[tuple[float, float, dict[str, tuple[float, float]]]] = []
 
     def __call__(self, s) -> None:
