@@ -165,8 +165,9 @@ PIPELINE_COARSE_CONVERGED = Job("pipeline-coarse-converged", "pipeline",
 #: the converged space/time series interleaved with the coarse three-point
 #: pipelines at 0.4 and 0.2 c, the paper level's hover,
 #: the coarse pipelines at 0.3 and 0.5 c, the paper hover's continuation
-#: (beats 4-8), the whole coarse pipeline with every step converged, and the
-#: coarse sensitivity.
+#: (beats 4-8), the coarse sensitivity (which the model choices of
+#: docs/model-choices.md wait for), and the whole coarse pipeline with every
+#: step converged.
 JOBS: tuple[Job, ...] = (
     *(Job(f"pipeline3-smoke-axis{a}", "pipeline", "cases/hoverfly-3point.toml", "smoke",
           _axis(a)) for a in (0.2, 0.4, 0.3, 0.5)),
@@ -185,8 +186,8 @@ JOBS: tuple[Job, ...] = (
     PAPER_HOVER,
     *(_pipeline3_coarse(a) for a in (0.3, 0.5)),
     PAPER_HOVER_NEAR,
-    PIPELINE_COARSE_CONVERGED,
     *_sensitivity("coarse"),
+    PIPELINE_COARSE_CONVERGED,
 )
 
 
