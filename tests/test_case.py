@@ -120,6 +120,24 @@ def test_sheet_lines_reaches_the_solver_and_leaves_old_signatures_alone(hoverfly
     assert physics_signature(on)["cfd"]["sheet_lines"] is True
 
 
+def test_sheet_rows_reaches_the_solver_and_leaves_old_signatures_alone(hoverfly_case):
+    """[cfd] sheet_rows sets the solver's option; at its default (1, the
+    cut row alone, as before the key existed) it stays out of the physics
+    signature; out of range it is refused naming the key."""
+    from flapcfd.case import physics_signature
+    from flapcfd.solver.flow import SolverSettings
+
+    assert SolverSettings.from_case(hoverfly_case).sheet_rows == 1
+    assert "sheet_rows" not in physics_signature(hoverfly_case)["cfd"]
+    on = hoverfly_case.with_values(cfd={"sheet_lines": True, "sheet_rows": 3})
+    assert SolverSettings.from_case(on).sheet_rows == 3
+    assert physics_signature(on)["cfd"]["sheet_rows"] == 3
+    with pytest.raises(ConfigError, match="sheet_rows"):
+        hoverfly_case.with_values(cfd={"sheet_rows": 0})
+    with pytest.raises(ValueError, match="sheet_rows must be >= 1"):
+        SolverSettings(sheet_rows=0)
+
+
 def test_stored_signatures_match_with_or_without_keys_at_their_defaults(hoverfly_case):
     """A signature stored before the multigrid keys existed (no mg_* keys)
     and one stored while they were spelled out at their defaults both match

@@ -7,7 +7,7 @@ Some tests look at the solver's work arrays (``_q``, ``_grad``, ``_xcg``):
 they check what the kernels were given, which the public API does not show.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pytest
@@ -730,3 +730,44 @@ def test_sheet_lines_lower_the_residual_on_the_flapping_wing(oh_grid, hoverfly_m
         infos = [s.step() for _ in range(4)]
         out[sheet] = [i.res / i.res0 for i in infos]
     assert all(a < b for a, b in zip(out[True], out[False])), out
+
+
+def test_sheet_rows_change_only_the_rows_they_relax(oh_grid, hoverfly_motion):
+    """sheet_rows = 3 relaxes the rows i = 1, 2 of the cut sections beyond
+    the span as well: from the same flow, one sub-iteration leaves every
+    other cell (the cut row i = 0 included, solved first with the same
+    neighbours) exactly as sheet_rows = 1 does, and changes those rows."""
+    nodes, k_wall = oh_grid
+    st = SolverSettings(max_subiterations=2, residual_drop=1e-12, sheet_lines=True)
+    s = FlowSolver(nodes, k_wall, hoverfly_motion, 400.0, 0.1, st)
+    for _ in range(3):
+        s.step()
+    state = s.state()
+    q = {}
+    for rows in (1, 3):
+        s.load_state(state)
+        s.settings = replace(st, max_subiterations=1, sheet_rows=rows)
+        s.step()
+        q[rows] = s.state()["q"]
+    k0, k1 = k_wall
+    sheet = np.zeros(s.shape, bool)
+    sheet[1:3, :, :k0] = True
+    sheet[1:3, :, k1:] = True
+    diff = np.abs(q[3] - q[1]).max(axis=-1)
+    assert diff[~sheet].max() == 0.0
+    assert diff[sheet].max() > 1e-8 * np.abs(q[1]).max()
+
+
+def test_sheet_rows_lower_the_residual_on_the_flapping_wing(oh_grid, hoverfly_motion):
+    """Relaxing the rows beside the sheet too (sheet_rows = 3) lowers the
+    residual reached in a fixed number of LU-SGS sub-iterations below that
+    of the cut row alone."""
+    nodes, k_wall = oh_grid
+    out = {}
+    for rows in (1, 3):
+        st = SolverSettings(max_subiterations=15, residual_drop=1e-12, sheet_lines=True,
+                            sheet_rows=rows)
+        s = FlowSolver(nodes, k_wall, hoverfly_motion, 400.0, 0.1, st)
+        infos = [s.step() for _ in range(4)]
+        out[rows] = [i.res / i.res0 for i in infos]
+    assert all(a < b for a, b in zip(out[3], out[1])), out

@@ -51,6 +51,7 @@ SIGNATURE_DEFAULTS = {
     ("cfd", "mg_prolong"): "trilinear",
     ("cfd", "mg_damping"): 1.0,
     ("cfd", "sheet_lines"): False,
+    ("cfd", "sheet_rows"): 1,
     ("cfd", "drop_reference_steps"): 0,
     ("cfd", "divergence_distance"): 2.0,
 }
@@ -273,6 +274,11 @@ CASE_SCHEMA: dict[str, Table] = {
                 "bool", "after every sweep, one line Gauss-Seidel pass along j on the cut "
                 "cells beyond root and tip (the stiffest cells of the grid; docs/solver.md)",
                 default=False,
+            ),
+            "sheet_rows": F(
+                "int", "with sheet_lines: the j lines relax the cut sections' first this many "
+                "rows in i (the cells beside the collapsed sheet at the edges are thin in j "
+                "too; docs/solver.md)", default=1, lo=1, hi=16,
             ),
             "drop_reference_steps": F(
                 "int", "0: the drops are measured from each step's own first residual and "

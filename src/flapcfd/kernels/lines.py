@@ -13,10 +13,10 @@ block-tridiagonal system in i,
 L_i = ½A(q_{i−1}; −S_i, −W_i) − λ_i I, U_i = ½A(q_{i+1}; S_{i+1}, W_{i+1})
 − λ_{i+1} I, solved exactly by the block Thomas algorithm (4×4 blocks,
 Gauss–Jordan inversion of the pivots, :func:`iline_factor`, once per
-sub-iteration or lagged; the sweeps apply L_i and U_i matrix-free).  The j and k neighbours enter the
-right-hand side with their latest values: a symmetric line Gauss–Seidel
-(forward over the lines, then backward, from Δq = 0), the line-relaxation
-scheme of INS3D (Rogers & Kwak).  With one forward and one backward pass
+sub-iteration or lagged; the sweeps apply L_i and U_i matrix-free).  The
+j and k neighbours enter the right-hand side with their latest values: a
+symmetric line Gauss–Seidel (forward over the lines, then backward, from
+Δq = 0), the line-relaxation scheme of INS3D (Rogers & Kwak).  With one forward and one backward pass
 this is (D̃ + L)D̃⁻¹(D̃ + U)Δq = −R*, D̃ the line blocks, the LU-SGS form
 with the line operator as its diagonal.
 
@@ -299,14 +299,18 @@ def _add_od_block(q, I, J, K, sx, sy, sz, w, lam, beta, out, B):
             out[a, c] += B[a, c]
 
 
-@kernel(parallel=True)
+@kernel
 def jline_sheet_relax(q, res, diag, sheet_k, cut0, cut_implicit, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
-                      lam_j, lam_k, beta, dq, Lw, Dw, Uw, C, r, M, B, W8):
-    """One line Gauss–Seidel pass along j on the cut rows i = 0 of the span
-    sections ``sheet_k`` (beyond root and tip), with the current Δq of the
-    other neighbours: the collapsed cut cells at the leading and trailing
-    edges are thin in j (their large faces are j faces), so their stiff
-    direction is j, which no i line and no point sweep relaxes.
+                      lam_j, lam_k, beta, dq, Lw, Dw, Uw, C, r, M, B, W8, rows):
+    """One line Gauss–Seidel pass along j on the rows i = 0, …, rows − 1 of
+    the span sections ``sheet_k`` (beyond root and tip), row after row, with
+    the current Δq of the other neighbours: the collapsed cut cells at the
+    leading and trailing edges, and the first rows beside them, are thin in
+    j (their large faces are j faces), so their stiff direction is j, which
+    no i line and no point sweep relaxes.  Each row is solved in all
+    sections before it is written (:func:`_sheet_row`), so the result does
+    not depend on the thread count; rows i ≥ 1 have no cut face and take
+    their i ± 1 neighbours explicitly.
 
     The line runs j0 = nj/4, …, nj − 1, 0, …, j0 − 1 (periodic in j), so
     that it holds both the trailing-edge seam (nj − 1 | 0) and the leading
@@ -319,6 +323,17 @@ def jline_sheet_relax(q, res, diag, sheet_k, cut0, cut_implicit, Si, Sj, Sk, Wi,
     nj = res.shape[1]
     ni = res.shape[0]
     j0 = nj // 4
+    for i in range(min(rows, ni)):
+        _sheet_row(q, res, diag, sheet_k, cut0, cut_implicit, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
+                   lam_j, lam_k, beta, dq, Lw, Dw, Uw, C, r, M, B, W8, i, j0)
+
+
+@kernel(parallel=True)
+def _sheet_row(q, res, diag, sheet_k, cut0, cut_implicit, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j,
+               lam_k, beta, dq, Lw, Dw, Uw, C, r, M, B, W8, i, j0):
+    """Row ``i`` of :func:`jline_sheet_relax` in every section."""
+    nj = res.shape[1]
+    ni = res.shape[0]
     for s in prange(sheet_k.shape[0]):
         k = sheet_k[s]
         K = k + PAD
@@ -329,31 +344,38 @@ def jline_sheet_relax(q, res, diag, sheet_k, cut0, cut_implicit, Si, Sj, Sk, Wi,
             jm = (j - 1) % nj  # previous in the line (t > 0)
             jp = (j + 1) % nj  # next in the line (t < nj − 1)
             mir = nj - 1 - j
-            I = PAD
+            I = PAD + i
             # right-hand side: −R − explicit neighbours
             o0 = o1 = o2 = o3 = 0.0
-            if ni > 1:
-                a = _od(q, dq, I + 1, J, K, I + 1, J, K, Si[1, j, k, 0], Si[1, j, k, 1],
-                        Si[1, j, k, 2], Wi[1, j, k], lam_i[1, j, k], beta)
+            if i + 1 < ni:
+                a = _od(q, dq, I + 1, J, K, I + 1, J, K, Si[i + 1, j, k, 0], Si[i + 1, j, k, 1],
+                        Si[i + 1, j, k, 2], Wi[i + 1, j, k], lam_i[i + 1, j, k], beta)
+                o0 += a[0]
+                o1 += a[1]
+                o2 += a[2]
+                o3 += a[3]
+            if i > 0:
+                a = _od(q, dq, I - 1, J, K, I - 1, J, K, -Si[i, j, k, 0], -Si[i, j, k, 1],
+                        -Si[i, j, k, 2], -Wi[i, j, k], lam_i[i, j, k], beta)
                 o0 += a[0]
                 o1 += a[1]
                 o2 += a[2]
                 o3 += a[3]
             if k > 0:
-                a = _od(q, dq, I, J, K - 1, I, J, K - 1, -Sk[0, j, k, 0], -Sk[0, j, k, 1],
-                        -Sk[0, j, k, 2], -Wk[0, j, k], lam_k[0, j, k], beta)
+                a = _od(q, dq, I, J, K - 1, I, J, K - 1, -Sk[i, j, k, 0], -Sk[i, j, k, 1],
+                        -Sk[i, j, k, 2], -Wk[i, j, k], lam_k[i, j, k], beta)
                 o0 += a[0]
                 o1 += a[1]
                 o2 += a[2]
                 o3 += a[3]
             if k < res.shape[2] - 1:
-                a = _od(q, dq, I, J, K + 1, I, J, K + 1, Sk[0, j, k + 1, 0], Sk[0, j, k + 1, 1],
-                        Sk[0, j, k + 1, 2], Wk[0, j, k + 1], lam_k[0, j, k + 1], beta)
+                a = _od(q, dq, I, J, K + 1, I, J, K + 1, Sk[i, j, k + 1, 0], Sk[i, j, k + 1, 1],
+                        Sk[i, j, k + 1, 2], Wk[i, j, k + 1], lam_k[i, j, k + 1], beta)
                 o0 += a[0]
                 o1 += a[1]
                 o2 += a[2]
                 o3 += a[3]
-            cut = cut_implicit and cut0[j, k] == CUT
+            cut = i == 0 and cut_implicit and cut0[j, k] == CUT
             in_line_m = t > 0 and mir == jm
             in_line_p = t < nj - 1 and mir == jp
             if cut and not in_line_m and not in_line_p:
@@ -364,44 +386,44 @@ def jline_sheet_relax(q, res, diag, sheet_k, cut0, cut_implicit, Si, Sj, Sk, Wi,
                 o2 += a[2]
                 o3 += a[3]
             if t == 0:  # the break: j − 1 explicit
-                a = _od(q, dq, I, J - 1, K, I, jm + PAD, K, -Sj[0, j, k, 0], -Sj[0, j, k, 1],
-                        -Sj[0, j, k, 2], -Wj[0, j, k], lam_j[0, j, k], beta)
+                a = _od(q, dq, I, J - 1, K, I, jm + PAD, K, -Sj[i, j, k, 0], -Sj[i, j, k, 1],
+                        -Sj[i, j, k, 2], -Wj[i, j, k], lam_j[i, j, k], beta)
                 o0 += a[0]
                 o1 += a[1]
                 o2 += a[2]
                 o3 += a[3]
             if t == nj - 1:  # the break: j + 1 explicit
-                a = _od(q, dq, I, J + 1, K, I, jp + PAD, K, Sj[0, j + 1, k, 0],
-                        Sj[0, j + 1, k, 1], Sj[0, j + 1, k, 2], Wj[0, j + 1, k],
-                        lam_j[0, j + 1, k], beta)
+                a = _od(q, dq, I, J + 1, K, I, jp + PAD, K, Sj[i, j + 1, k, 0],
+                        Sj[i, j + 1, k, 1], Sj[i, j + 1, k, 2], Wj[i, j + 1, k],
+                        lam_j[i, j + 1, k], beta)
                 o0 += a[0]
                 o1 += a[1]
                 o2 += a[2]
                 o3 += a[3]
-            rs[t, 0] = -res[0, j, k, 0] - o0
-            rs[t, 1] = -res[0, j, k, 1] - o1
-            rs[t, 2] = -res[0, j, k, 2] - o2
-            rs[t, 3] = -res[0, j, k, 3] - o3
+            rs[t, 0] = -res[i, j, k, 0] - o0
+            rs[t, 1] = -res[i, j, k, 1] - o1
+            rs[t, 2] = -res[i, j, k, 2] - o2
+            rs[t, 3] = -res[i, j, k, 3] - o3
             # blocks
             for a in range(4):
                 for c in range(4):
                     Ds[t, a, c] = 0.0
                     Ls[t, a, c] = 0.0
                     Us[t, a, c] = 0.0
-            Ds[t, 0, 0] = diag[0, j, k, 0]
+            Ds[t, 0, 0] = diag[i, j, k, 0]
             for a in range(1, 4):
-                Ds[t, a, a] = diag[0, j, k, 1]
+                Ds[t, a, a] = diag[i, j, k, 1]
             if t > 0:
-                # j face j (between jm and j), outward from j: −Sj[0, j]
-                _add_od_block(q, I, J - 1, K, -Sj[0, j, k, 0], -Sj[0, j, k, 1],
-                              -Sj[0, j, k, 2], -Wj[0, j, k], lam_j[0, j, k], beta, Ls[t], Bs)
+                # j face j (between jm and j), outward from j: −Sj[i, j]
+                _add_od_block(q, I, J - 1, K, -Sj[i, j, k, 0], -Sj[i, j, k, 1],
+                              -Sj[i, j, k, 2], -Wj[i, j, k], lam_j[i, j, k], beta, Ls[t], Bs)
                 if cut and in_line_m:
                     _add_od_block(q, PAD - 1, J, K, -Si[0, j, k, 0], -Si[0, j, k, 1],
                                   -Si[0, j, k, 2], -Wi[0, j, k], lam_i[0, j, k], beta, Ls[t],
                                   Bs)
             if t < nj - 1:
-                _add_od_block(q, I, J + 1, K, Sj[0, j + 1, k, 0], Sj[0, j + 1, k, 1],
-                              Sj[0, j + 1, k, 2], Wj[0, j + 1, k], lam_j[0, j + 1, k], beta,
+                _add_od_block(q, I, J + 1, K, Sj[i, j + 1, k, 0], Sj[i, j + 1, k, 1],
+                              Sj[i, j + 1, k, 2], Wj[i, j + 1, k], lam_j[i, j + 1, k], beta,
                               Us[t], Bs)
                 if cut and in_line_p:
                     _add_od_block(q, PAD - 1, J, K, -Si[0, j, k, 0], -Si[0, j, k, 1],
@@ -449,4 +471,4 @@ def jline_sheet_relax(q, res, diag, sheet_k, cut0, cut_implicit, Si, Sj, Sk, Wi,
         for t in range(nj):
             j = (j0 + t) % nj
             for a in range(4):
-                dq[PAD, j + PAD, K, a] = r[s, t, a]
+                dq[PAD + i, j + PAD, K, a] = r[s, t, a]

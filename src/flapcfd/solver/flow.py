@@ -212,6 +212,14 @@ class SolverSettings:
         through both edges) on the cut rows i = 0 of the span sections
         beyond root and tip (:func:`flapcfd.kernels.jline_sheet_relax`):
         the collapsed cut cells there are thin in j.
+    sheet_rows : int
+        With ``sheet_lines``: the number of rows i = 0, …, sheet_rows − 1 of
+        those sections that the j lines relax, one row after the other (the
+        rows i ≥ 1 take their i ± 1 neighbours with the current Δq).  Beside
+        the sheet, at the trailing-edge seam and the leading edge, the cells
+        of rows 1–3 are thin in j as well (on the paper grid their j faces'
+        coefficients are 8–10 times the i faces'); 1 (the default) is the
+        cut row alone (docs/solver.md, "The sheet lines on more rows").
     line_refactor : int
         With ``"iline"``: refactor the line operators every this many
         sub-iterations (1: every one; larger keeps the factorisation of an
@@ -275,6 +283,7 @@ class SolverSettings:
     krylov_dim: int = 20
     krylov_tol: float = 0.05
     sheet_lines: bool = False
+    sheet_rows: int = 1
     multigrid_levels: int = 0
     mg_pre: int = 1
     mg_post: int = 1
@@ -325,6 +334,8 @@ class SolverSettings:
                              f"{self.preconditioner!r}")
         if self.krylov_dim < 1:
             raise ValueError(f"krylov_dim must be >= 1, got {self.krylov_dim}")
+        if self.sheet_rows < 1:
+            raise ValueError(f"sheet_rows must be >= 1, got {self.sheet_rows}")
         if self.line_refactor < 1:
             raise ValueError(f"line_refactor must be >= 1, got {self.line_refactor}")
         if self.threads < 0:
@@ -371,7 +382,7 @@ class SolverSettings:
 CASE_KEYS = ("beta", "max_subiterations", "residual_drop", "convergence", "divergence_drop",
              "divergence_region", "divergence_distance", "loads_tolerance", "loads_window",
              "multigrid_levels", "mg_pre", "mg_post", "mg_coarse", "mg_cycle", "mg_prolong",
-             "mg_damping", "sheet_lines", "drop_reference_steps")
+             "mg_damping", "sheet_lines", "sheet_rows", "drop_reference_steps")
 
 
 def _loads_within(loads: Array, before: Array, tol: float) -> bool:
@@ -1066,7 +1077,7 @@ class FlowSolver:
         kn.jline_sheet_relax(self._q, self._res if rhs is None else rhs, self._diag,
                              self._sheet_k, self._sides[0].codes, int(st.implicit_cut),
                              *self._S, *self._W, *self._lam, st.beta, self._dq,
-                             *self._sheet_work)
+                             *self._sheet_work, st.sheet_rows)
 
     def _precondition(self, v: Array) -> Array:
         """P⁻¹ v: one sweep on the right-hand side v (cells, 4), i.e. the
