@@ -16,9 +16,9 @@ Gauss–Jordan inversion of the pivots, :func:`iline_factor`, once per
 sub-iteration or lagged; the sweeps apply L_i and U_i matrix-free).  The
 j and k neighbours enter the right-hand side with their latest values: a
 symmetric line Gauss–Seidel (forward over the lines, then backward, from
-Δq = 0), the line-relaxation scheme of INS3D (Rogers & Kwak).  With one forward and one backward pass
-this is (D̃ + L)D̃⁻¹(D̃ + U)Δq = −R*, D̃ the line blocks, the LU-SGS form
-with the line operator as its diagonal.
+Δq = 0), the line-relaxation scheme of INS3D (Rogers & Kwak).  With one
+forward and one backward pass this is (D̃ + L)D̃⁻¹(D̃ + U)Δq = −R*, D̃ the
+line blocks, the LU-SGS form with the line operator as its diagonal.
 
 Orderings as in ``lusgs_sweeps_kblocks``: the span is cut into
 ``nblocks`` blocks swept concurrently, the k-coupling across block ends
