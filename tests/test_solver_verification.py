@@ -561,6 +561,36 @@ def test_wall_block_is_the_model_diagonal_with_the_exact_wall_jacobian(oh_grid, 
         assert np.allclose(block, model + jac, rtol=1e-9, atol=1e-9 * np.abs(block).max())
 
 
+def test_the_line_wall_block_takes_the_normal_distance_viscous_coefficient(oh_grid,
+                                                                          hoverfly_motion):
+    """The i lines' wall block (FlowSolver._blocks(invert=False)) is the
+    LU-SGS one with 2ν|S_w|²/(d·S_w) in place of the compact difference's
+    2ν(d·S_w)/|d|² on the momentum diagonal (d from the cell centroid to
+    its ghost's): larger wherever d is not normal to the wall."""
+    nodes, k_wall = oh_grid
+    s = FlowSolver(nodes, k_wall, hoverfly_motion, 400.0, 0.05)
+    rng = np.random.default_rng(6)
+    s.set_flow(0.2 * rng.standard_normal(s.shape), 0.5 * rng.standard_normal(s.shape + (3,)))
+    s._set_frame(0.2)
+    s.residual()
+    lusgs = np.linalg.inv(s._blocks(invert=True)[1])
+    line = s._blocks(invert=False)[1].copy()
+    extra = np.zeros(len(lusgs))
+    for slot, (ax, a, b, c, sg) in zip(s._wf_slot, s._wf_face):
+        i, j, k = s._slot_cell[slot]
+        ghost = [i + P, j + P, k + P]
+        ghost[ax] += sg
+        d = s._xcg[tuple(ghost)] - s.metrics.xc[i, j, k]
+        S = sg * s._S[ax][a, b, c]
+        extra[slot] += 2.0 * s.nu * (S @ S / (d @ S) - (d @ S) / (d @ d))
+    assert extra.min() >= 0 and extra.max() > 0
+    want = lusgs.copy()
+    for m in range(1, 4):
+        want[:, m, m] += extra
+    scale = np.abs(lusgs).max()
+    np.testing.assert_allclose(line, want, rtol=0, atol=1e-9 * scale)
+
+
 def test_implicit_wall_converges_faster_on_the_flapping_wing(oh_grid, hoverfly_motion):
     """The block diagonal of the wall cells (SolverSettings.implicit_wall)
     lowers the residual reached in a fixed number of sub-iterations."""
@@ -640,7 +670,7 @@ def test_iline_pivots_solve_the_line_systems_exactly(oh_grid, hoverfly_motion):
     s.residual()
     beta = s.settings.beta
     kn.wall_block_matrix(s._q, s._diag, *s._lam, *s._S, *s._W, s._slot_cell, s._wf_slot,
-                         s._wf_face, s._wf_ds, beta, s.nu, s._dblk)
+                         s._wf_face, s._wf_dn, beta, s.nu, s._dblk)
     ni, nj, nk = s.shape
     minv = np.zeros((ni, nj, nk, 4, 4))
     kn.iline_factor(s._q, s._diag, s._wslot, s._dblk, s._S[0], s._W[0], s._lam[0], beta, minv,
@@ -650,8 +680,8 @@ def test_iline_pivots_solve_the_line_systems_exactly(oh_grid, hoverfly_motion):
     Sj, Sk = np.zeros_like(s._S[1]), np.zeros_like(s._S[2])
     Wj, Wk = np.zeros_like(s._W[1]), np.zeros_like(s._W[2])
     lj, lk = np.zeros_like(s._lam[1]), np.zeros_like(s._lam[2])
-    kn.iline_sweeps_kblocks(s._q, s._res, minv, s._sides[0].codes, 0, 0, s._S[0], Sj, Sk,
-                            s._W[0], Wj, Wk, s._lam[0], lj, lk, beta, dq, 2)
+    kn.iline_sweeps(s._q, s._res, minv, s._sides[0].codes, 0, 0, s._S[0], Sj, Sk, s._W[0], Wj,
+                    Wk, s._lam[0], lj, lk, beta, dq, np.zeros((ni, nk, 4)), 3)
     P = kn.PAD
     q = s._q[P:-P, P:-P, P:-P]
     Si, Wi, li = s._S[0], s._W[0], s._lam[0]
@@ -683,6 +713,82 @@ def test_iline_pivots_solve_the_line_systems_exactly(oh_grid, hoverfly_motion):
         got = dq[P:-P, P:-P, P:-P][:, j, k].ravel()
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
     assert checked_wall
+
+
+def test_iline_sweep_is_the_plane_gauss_seidel_with_jacobi_k_coupling(oh_grid, hoverfly_motion):
+    """One i-line sweep (the cut and periodic couplings off) against sparse
+    matrices built in numpy: with the linearised operator split into the
+    line blocks D̃ (diagonal, wall blocks, i couplings), the couplings to
+    the planes j − 1 (L) and j + 1 (U) and to the lines k ± 1 (K), the
+    forward pass is Δq* = (D̃ + L)⁻¹(−R*) and the backward one solves
+    (D̃ + U) Δq = D̃ Δq* − K Δq*; the result is the same bit for bit for any
+    number of chunks of a plane's lines."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    nodes, k_wall = oh_grid
+    s = FlowSolver(nodes, k_wall, hoverfly_motion, 400.0, 0.05)
+    rng = np.random.default_rng(4)
+    s.set_flow(0.2 * rng.standard_normal(s.shape), 0.5 * rng.standard_normal(s.shape + (3,)))
+    s._set_frame(0.2)
+    s.residual()
+    beta = s.settings.beta
+    wslot, dblk = s._blocks(invert=False)
+    ni, nj, nk = s.shape
+    minv = np.zeros((ni, nj, nk, 4, 4))
+    kn.iline_factor(s._q, s._diag, wslot, dblk, s._S[0], s._W[0], s._lam[0], beta, minv,
+                    np.zeros((nj, nk, 4, 4)), np.zeros((nj, 4, 4)), np.zeros((nj, 4, 4)),
+                    np.zeros((nj, 4, 8)))
+    out = []
+    for chunks in (1, 3):
+        dq = np.zeros_like(s._dq)
+        kn.iline_sweeps(s._q, s._res, minv, s._sides[0].codes, 0, 0, *s._S, *s._W, *s._lam,
+                        beta, dq, np.zeros((ni, nk, 4)), chunks)
+        out.append(dq)
+    assert np.array_equal(out[0], out[1])
+    P = kn.PAD
+    got = out[0][P:-P, P:-P, P:-P].reshape(-1)
+    q = s._q[P:-P, P:-P, P:-P]
+
+    def blk(qc, S, w, lam):
+        u = qc[1:]
+        m = np.zeros((4, 4))
+        m[0, 1:] = beta * S
+        m[1:, 0] = S
+        m[1:, 1:] = (u @ S - w) * np.eye(3) + np.outer(u, S)
+        return 0.5 * m - lam * np.eye(4)
+
+    n = ni * nj * nk
+    parts = {name: sp.lil_matrix((4 * n, 4 * n)) for name in ("D", "L", "U", "K")}
+    idx = np.arange(n).reshape(ni, nj, nk)
+    S, W, lam = s._S, s._W, s._lam
+    for i in range(ni):
+        for j in range(nj):
+            for k in range(nk):
+                r = 4 * idx[i, j, k]
+                d = s._diag[i, j, k]
+                diag = (dblk[wslot[i, j, k]] if wslot[i, j, k] >= 0
+                        else np.diag([d[0], d[1], d[1], d[1]]))
+                parts["D"][r:r + 4, r:r + 4] = diag
+                for ax, name_lo, name_hi in ((0, "D", "D"), (1, "L", "U"), (2, "K", "K")):
+                    lo = [i, j, k]
+                    lo[ax] -= 1
+                    hi = [i, j, k]
+                    hi[ax] += 1
+                    face = (i, j, k)
+                    face_hi = tuple(hi)
+                    if lo[ax] >= 0:
+                        c = 4 * idx[tuple(lo)]
+                        parts[name_lo][r:r + 4, c:c + 4] = blk(q[tuple(lo)], -S[ax][face],
+                                                               -W[ax][face], lam[ax][face])
+                    if hi[ax] < s.shape[ax]:
+                        c = 4 * idx[face_hi]
+                        parts[name_hi][r:r + 4, c:c + 4] = blk(q[face_hi], S[ax][face_hi],
+                                                               W[ax][face_hi], lam[ax][face_hi])
+    D, L, U, K = (parts[m].tocsc() for m in ("D", "L", "U", "K"))
+    star = spla.spsolve(D + L, -s._res.reshape(-1))
+    ref = spla.spsolve(D + U, D @ star - K @ star)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
 
 
 @pytest.mark.parametrize("relaxation", ["iline", "gmres"])

@@ -36,7 +36,7 @@ from .flux import (
     add_jk_fluxes, face_flux, face_visc, wall_flux,
 )
 from .gradients import cell_gradients
-from .lines import block_tridiag_solve, iline_factor, iline_sweeps_kblocks, jline_sheet_relax
+from .lines import block_tridiag_solve, iline_factor, iline_sweeps, jline_sheet_relax
 from .lusgs import (
     apply_update, lusgs_sweeps, lusgs_sweeps_kblocks,
     wall_block_diagonal, wall_block_matrix,
@@ -51,7 +51,7 @@ __all__ = [
     "cell_laplacian", "face_flux", "face_visc", "fas_forcing", "prolong_correction",
     "restrict_mean",
     "fill_ghost_gradients", "fill_ghosts", "first_nonfinite", "iline_factor",
-    "iline_sweeps_kblocks", "jline_sheet_relax", "lusgs_sweeps", "lusgs_sweeps_kblocks",
+    "iline_sweeps", "jline_sheet_relax", "lusgs_sweeps", "lusgs_sweeps_kblocks",
     "wall_block_diagonal", "wall_block_matrix", "wall_flux", "wall_loads", "wall_pressure",
     "weighted_residual_norm",
 ]

@@ -5,7 +5,8 @@ Same first-order linearisation as :mod:`flapcfd.kernels.lusgs`:
     D Δq_c + Σ_nb [½ A(q_nb; S_f, W_f) − λ_f] Δq_nb = −R*_c,
 
 D the scalar diagonal (the 4×4 wall block, not inverted, in the wall
-cells).  Here the i-neighbours are kept implicit: each (j, k) line is a
+cells, with the viscous coefficient of the normal distance, 2|S|²/(d·S):
+see ``FlowSolver._blocks``).  Here the i-neighbours are kept implicit: each (j, k) line is a
 block-tridiagonal system in i,
 
     L_i Δq_{i−1} + D_i Δq_i + U_i Δq_{i+1} = −R*_i − Σ_{j,k nb} O_nb Δq_nb,
@@ -13,20 +14,21 @@ block-tridiagonal system in i,
 L_i = ½A(q_{i−1}; −S_i, −W_i) − λ_i I, U_i = ½A(q_{i+1}; S_{i+1}, W_{i+1})
 − λ_{i+1} I, solved exactly by the block Thomas algorithm (4×4 blocks,
 Gauss–Jordan inversion of the pivots, :func:`iline_factor`, once per
-sub-iteration or lagged; the sweeps apply L_i and U_i matrix-free).  The
-j and k neighbours enter the right-hand side with their latest values: a
-symmetric line Gauss–Seidel (forward over the lines, then backward, from
-Δq = 0), the line-relaxation scheme of INS3D (Rogers & Kwak).  With one
-forward and one backward pass this is (D̃ + L)D̃⁻¹(D̃ + U)Δq = −R*, D̃ the
-line blocks, the LU-SGS form with the line operator as its diagonal.
+physical step or every few sweeps; the sweeps apply L_i and U_i
+matrix-free).  The j and k neighbours enter the right-hand side: a
+symmetric line Gauss–Seidel over the j planes (forward j = 0 … nj − 1,
+then backward, from Δq = 0), the line relaxation of INS3D (Rogers & Kwak)
+with the lines of one plane independent of each other — the k coupling,
+the weakest of the three on the wing grids, taken Jacobi-wise (left out
+of the forward pass, with the forward Δq in the backward one) — so that
+a plane's lines are swept together, k-contiguously, in parallel.  With
+the k coupling dropped this is (D̃ + L)D̃⁻¹(D̃ + U)Δq = −R*, D̃ the line
+blocks, the LU-SGS form with the line operator as its diagonal.
 
-Orderings as in ``lusgs_sweeps_kblocks``: the span is cut into
-``nblocks`` blocks swept concurrently, the k-coupling across block ends
-dropped; within a block the lines run j-major.  The mirror line across the
-cut (i = 0 faces coded CUT) and the periodic j neighbour are taken with
-their latest values when they come earlier in the sweep (forward: the
-cells j ≥ nj/2 at the cut, j = nj − 1 across the period; backward: all).
-Ghost cells otherwise have Δq = 0.
+The mirror line across the cut (i = 0 faces coded CUT) and the periodic j
+neighbour are taken with their latest values when their plane comes
+earlier in the sweep (forward: the cells j ≥ nj/2 at the cut, j = nj − 1
+across the period; backward: all).  Ghost cells otherwise have Δq = 0.
 """
 
 from __future__ import annotations
@@ -71,82 +73,13 @@ def _offdiag_block(q, I, J, K, sx, sy, sz, w, lam, beta, out):
     out[3, 3] = 0.5 * (ur + uz * sz) - lam
 
 
-@kernel(inline="always")
-def _line_rhs(q, res, dq, Sj, Sk, Wi, Wj, Wk, Si, lam_i, lam_j, lam_k, beta, i, j, k, fwd, k0,
-              k1, cut0, cut_implicit, j_periodic):
-    """−R*_c − Σ over the j, k (and cut-mirror) neighbours with their
-    latest Δq (see the module doc for which ones in which sweep)."""
-    nj = res.shape[1]
-    I, J, K = i + PAD, j + PAD, k + PAD
-    o0 = o1 = o2 = o3 = 0.0
-    # j − 1
-    if j > 0:
-        a = _od(q, dq, I, J - 1, K, I, J - 1, K, -Sj[i, j, k, 0], -Sj[i, j, k, 1],
-                -Sj[i, j, k, 2], -Wj[i, j, k], lam_j[i, j, k], beta)
-        o0 += a[0]
-        o1 += a[1]
-        o2 += a[2]
-        o3 += a[3]
-    elif j_periodic and not fwd:
-        a = _od(q, dq, I, J - 1, K, I, nj - 1 + PAD, K, -Sj[i, 0, k, 0], -Sj[i, 0, k, 1],
-                -Sj[i, 0, k, 2], -Wj[i, 0, k], lam_j[i, 0, k], beta)
-        o0 += a[0]
-        o1 += a[1]
-        o2 += a[2]
-        o3 += a[3]
-    # j + 1
-    if j < nj - 1:
-        if not fwd:
-            a = _od(q, dq, I, J + 1, K, I, J + 1, K, Sj[i, j + 1, k, 0], Sj[i, j + 1, k, 1],
-                    Sj[i, j + 1, k, 2], Wj[i, j + 1, k], lam_j[i, j + 1, k], beta)
-            o0 += a[0]
-            o1 += a[1]
-            o2 += a[2]
-            o3 += a[3]
-    elif j_periodic:
-        # the periodic partner j = 0: updated earlier in the forward sweep,
-        # its forward value in the backward one
-        a = _od(q, dq, I, J + 1, K, I, PAD, K, Sj[i, nj, k, 0], Sj[i, nj, k, 1],
-                Sj[i, nj, k, 2], Wj[i, nj, k], lam_j[i, nj, k], beta)
-        o0 += a[0]
-        o1 += a[1]
-        o2 += a[2]
-        o3 += a[3]
-    # k − 1 (inside the block; the physical boundary's ghost has Δq = 0)
-    if k > k0:
-        a = _od(q, dq, I, J, K - 1, I, J, K - 1, -Sk[i, j, k, 0], -Sk[i, j, k, 1],
-                -Sk[i, j, k, 2], -Wk[i, j, k], lam_k[i, j, k], beta)
-        o0 += a[0]
-        o1 += a[1]
-        o2 += a[2]
-        o3 += a[3]
-    # k + 1
-    if not fwd and k < k1 - 1:
-        a = _od(q, dq, I, J, K + 1, I, J, K + 1, Sk[i, j, k + 1, 0], Sk[i, j, k + 1, 1],
-                Sk[i, j, k + 1, 2], Wk[i, j, k + 1], lam_k[i, j, k + 1], beta)
-        o0 += a[0]
-        o1 += a[1]
-        o2 += a[2]
-        o3 += a[3]
-    # the mirror cell across the cut (i = 0 face)
-    if cut_implicit and i == 0 and cut0[j, k] == CUT and (not fwd or 2 * j >= nj):
-        a = _od(q, dq, PAD - 1, J, K, PAD, nj - 1 - j + PAD, K, -Si[0, j, k, 0],
-                -Si[0, j, k, 1], -Si[0, j, k, 2], -Wi[0, j, k], lam_i[0, j, k], beta)
-        o0 += a[0]
-        o1 += a[1]
-        o2 += a[2]
-        o3 += a[3]
-    return (-res[i, j, k, 0] - o0, -res[i, j, k, 1] - o1, -res[i, j, k, 2] - o2,
-            -res[i, j, k, 3] - o3)
-
-
 @kernel(parallel=True)
 def iline_factor(q, diag, wslot, wblk, Si, Wi, lam_i, beta, Minv, Cw, M, B, W8):
     """Factor the i-line block-tridiagonal operators: the inverse pivots
 
         Minv_i = (D_i − L_i Minv_{i−1} U_{i−1})⁻¹
 
-    of every cell, (ni, nj, nk, 4, 4), for :func:`iline_sweeps_kblocks`.
+    of every cell, (ni, nj, nk, 4, 4), for :func:`iline_sweeps`.
     Work: Cw (nj, nk, 4, 4) (Minv_{i−1} U_{i−1} of the previous row),
     M, B (nj, 4, 4), W8 (nj, 4, 8)."""
     ni, nj, nk = diag.shape[0], diag.shape[1], diag.shape[2]
@@ -197,63 +130,147 @@ def iline_factor(q, diag, wslot, wblk, Si, Wi, lam_i, beta, Minv, Cw, M, B, W8):
 
 
 @kernel(inline="always")
-def _solve_line(q, res, Minv, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, dq, j, k, fwd,
-                k0, k1, cut0, cut_implicit, j_periodic):
-    """Block Thomas solve of line (j, k) with the factored pivots ``Minv``;
-    L_i r and U_i x matrix-free.  The forward elimination's r_i is kept in
-    the line's own Δq (no other line reads it meanwhile)."""
-    ni = res.shape[0]
-    J, K = j + PAD, k + PAD
-    for i in range(ni):
-        I = i + PAD
-        b0, b1, b2, b3 = _line_rhs(q, res, dq, Sj, Sk, Wi, Wj, Wk, Si, lam_i, lam_j, lam_k,
-                                   beta, i, j, k, fwd, k0, k1, cut0, cut_implicit, j_periodic)
-        if i > 0:
-            a = _od(q, dq, I - 1, J, K, I - 1, J, K, -Si[i, j, k, 0], -Si[i, j, k, 1],
-                    -Si[i, j, k, 2], -Wi[i, j, k], lam_i[i, j, k], beta)
-            b0 -= a[0]
-            b1 -= a[1]
-            b2 -= a[2]
-            b3 -= a[3]
-        for c in range(4):
-            dq[I, J, K, c] = (Minv[i, j, k, c, 0] * b0 + Minv[i, j, k, c, 1] * b1
-                              + Minv[i, j, k, c, 2] * b2 + Minv[i, j, k, c, 3] * b3)
-    for i in range(ni - 2, -1, -1):
-        I = i + PAD
-        a = _od(q, dq, I + 1, J, K, I + 1, J, K, Si[i + 1, j, k, 0], Si[i + 1, j, k, 1],
-                Si[i + 1, j, k, 2], Wi[i + 1, j, k], lam_i[i + 1, j, k], beta)
-        for c in range(4):
-            dq[I, J, K, c] -= (Minv[i, j, k, c, 0] * a[0] + Minv[i, j, k, c, 1] * a[1]
-                               + Minv[i, j, k, c, 2] * a[2] + Minv[i, j, k, c, 3] * a[3])
+def _od_v(q, Iq, Jq, Kq, d0, d1, d2, d3, sx, sy, sz, w, lam, beta):
+    """[½ A(q[Iq,Jq,Kq]; S, W) − λ] d for a given vector d."""
+    a0, a1, a2, a3 = ac_jac_times(q[Iq, Jq, Kq, 0], q[Iq, Jq, Kq, 1], q[Iq, Jq, Kq, 2],
+                                  q[Iq, Jq, Kq, 3], sx, sy, sz, w, beta, d0, d1, d2, d3)
+    return 0.5 * a0 - lam * d0, 0.5 * a1 - lam * d1, 0.5 * a2 - lam * d2, 0.5 * a3 - lam * d3
+
+
+@kernel(inline="always")
+def _plane_rhs(q, res, dq, plane, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, i, j, k,
+               fwd, cut0, cut_implicit, j_periodic):
+    """−R*_c − the explicit neighbours of :func:`iline_sweeps`: forward, the
+    plane j − 1 (and the mirror across the cut when its plane came
+    earlier); backward, the planes j ± 1 with their latest Δq, the lines
+    k ± 1 with their forward Δq (``plane``), the mirror."""
+    nj, nk = res.shape[1], res.shape[2]
+    I, J, K = i + PAD, j + PAD, k + PAD
+    o0 = o1 = o2 = o3 = 0.0
+    if j > 0:
+        a = _od(q, dq, I, J - 1, K, I, J - 1, K, -Sj[i, j, k, 0], -Sj[i, j, k, 1],
+                -Sj[i, j, k, 2], -Wj[i, j, k], lam_j[i, j, k], beta)
+        o0 += a[0]
+        o1 += a[1]
+        o2 += a[2]
+        o3 += a[3]
+    elif j_periodic and not fwd:
+        a = _od(q, dq, I, J - 1, K, I, nj - 1 + PAD, K, -Sj[i, 0, k, 0], -Sj[i, 0, k, 1],
+                -Sj[i, 0, k, 2], -Wj[i, 0, k], lam_j[i, 0, k], beta)
+        o0 += a[0]
+        o1 += a[1]
+        o2 += a[2]
+        o3 += a[3]
+    if j < nj - 1:
+        if not fwd:
+            a = _od(q, dq, I, J + 1, K, I, J + 1, K, Sj[i, j + 1, k, 0], Sj[i, j + 1, k, 1],
+                    Sj[i, j + 1, k, 2], Wj[i, j + 1, k], lam_j[i, j + 1, k], beta)
+            o0 += a[0]
+            o1 += a[1]
+            o2 += a[2]
+            o3 += a[3]
+    elif j_periodic:
+        a = _od(q, dq, I, J + 1, K, I, PAD, K, Sj[i, nj, k, 0], Sj[i, nj, k, 1],
+                Sj[i, nj, k, 2], Wj[i, nj, k], lam_j[i, nj, k], beta)
+        o0 += a[0]
+        o1 += a[1]
+        o2 += a[2]
+        o3 += a[3]
+    if not fwd:
+        if k > 0:
+            a = _od_v(q, I, J, K - 1, plane[i, k - 1, 0], plane[i, k - 1, 1],
+                      plane[i, k - 1, 2], plane[i, k - 1, 3], -Sk[i, j, k, 0], -Sk[i, j, k, 1],
+                      -Sk[i, j, k, 2], -Wk[i, j, k], lam_k[i, j, k], beta)
+            o0 += a[0]
+            o1 += a[1]
+            o2 += a[2]
+            o3 += a[3]
+        if k < nk - 1:
+            a = _od_v(q, I, J, K + 1, plane[i, k + 1, 0], plane[i, k + 1, 1],
+                      plane[i, k + 1, 2], plane[i, k + 1, 3], Sk[i, j, k + 1, 0],
+                      Sk[i, j, k + 1, 1], Sk[i, j, k + 1, 2], Wk[i, j, k + 1],
+                      lam_k[i, j, k + 1], beta)
+            o0 += a[0]
+            o1 += a[1]
+            o2 += a[2]
+            o3 += a[3]
+    if cut_implicit and i == 0 and cut0[j, k] == CUT and (not fwd or 2 * j >= nj):
+        a = _od(q, dq, PAD - 1, J, K, PAD, nj - 1 - j + PAD, K, -Si[0, j, k, 0],
+                -Si[0, j, k, 1], -Si[0, j, k, 2], -Wi[0, j, k], lam_i[0, j, k], beta)
+        o0 += a[0]
+        o1 += a[1]
+        o2 += a[2]
+        o3 += a[3]
+    return (-res[i, j, k, 0] - o0, -res[i, j, k, 1] - o1, -res[i, j, k, 2] - o2,
+            -res[i, j, k, 3] - o3)
 
 
 @kernel(parallel=True)
-def iline_sweeps_kblocks(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
-                         lam_i, lam_j, lam_k, beta, dq, nblocks):
+def _sweep_plane(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
+                 lam_j, lam_k, beta, dq, plane, j, fwd, nchunks):
+    """The i lines of plane j, all k at once (each chunk of k walks i
+    outermost, so that its lines' cells are read k-contiguously)."""
+    ni, nk = res.shape[0], res.shape[2]
+    J = j + PAD
+    if not fwd:
+        for k in prange(nk):
+            for i in range(ni):
+                for c in range(4):
+                    plane[i, k, c] = dq[i + PAD, J, k + PAD, c]
+    for ch in prange(nchunks):
+        ka, kb = ch * nk // nchunks, (ch + 1) * nk // nchunks
+        for i in range(ni):
+            I = i + PAD
+            for k in range(ka, kb):
+                K = k + PAD
+                b0, b1, b2, b3 = _plane_rhs(q, res, dq, plane, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
+                                            lam_j, lam_k, beta, i, j, k, fwd, cut0,
+                                            cut_implicit, j_periodic)
+                if i > 0:
+                    a = _od(q, dq, I - 1, J, K, I - 1, J, K, -Si[i, j, k, 0], -Si[i, j, k, 1],
+                            -Si[i, j, k, 2], -Wi[i, j, k], lam_i[i, j, k], beta)
+                    b0 -= a[0]
+                    b1 -= a[1]
+                    b2 -= a[2]
+                    b3 -= a[3]
+                for c in range(4):
+                    dq[I, J, K, c] = (Minv[i, j, k, c, 0] * b0 + Minv[i, j, k, c, 1] * b1
+                                      + Minv[i, j, k, c, 2] * b2 + Minv[i, j, k, c, 3] * b3)
+        for i in range(ni - 2, -1, -1):
+            I = i + PAD
+            for k in range(ka, kb):
+                K = k + PAD
+                a = _od(q, dq, I + 1, J, K, I + 1, J, K, Si[i + 1, j, k, 0], Si[i + 1, j, k, 1],
+                        Si[i + 1, j, k, 2], Wi[i + 1, j, k], lam_i[i + 1, j, k], beta)
+                for c in range(4):
+                    dq[I, J, K, c] -= (Minv[i, j, k, c, 0] * a[0] + Minv[i, j, k, c, 1] * a[1]
+                                       + Minv[i, j, k, c, 2] * a[2] + Minv[i, j, k, c, 3] * a[3])
+
+
+@kernel
+def iline_sweeps(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
+                 lam_j, lam_k, beta, dq, plane, nchunks):
     """Δq (padded, ghosts must be zero) from one forward and one backward
-    symmetric line Gauss–Seidel pass with the i lines solved exactly
-    (pivots ``Minv`` from :func:`iline_factor`).  The result depends on
-    ``nblocks``, not on the number of threads."""
-    nj, nk = res.shape[1], res.shape[2]
-    for b in prange(nblocks):
-        k0, k1 = b * nk // nblocks, (b + 1) * nk // nblocks
-        for j in range(nj):
-            for k in range(k0, k1):
-                _solve_line(q, res, Minv, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, dq,
-                            j, k, True, k0, k1, cut0, cut_implicit, j_periodic)
-    for b in prange(nblocks):
-        k0, k1 = b * nk // nblocks, (b + 1) * nk // nblocks
-        for j in range(nj - 1, -1, -1):
-            for k in range(k1 - 1, k0 - 1, -1):
-                _solve_line(q, res, Minv, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, dq,
-                            j, k, False, k0, k1, cut0, cut_implicit, j_periodic)
+    line Gauss–Seidel pass over the j planes, the i lines solved exactly
+    (pivots ``Minv`` from :func:`iline_factor`), the lines of a plane
+    independent of each other (the k coupling Jacobi: dropped in the
+    forward pass, from the forward Δq in the backward one).  ``plane``
+    (ni, nk, 4) work.  The result depends on neither ``nchunks`` nor the
+    number of threads."""
+    nj = res.shape[1]
+    for j in range(nj):
+        _sweep_plane(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
+                     lam_i, lam_j, lam_k, beta, dq, plane, j, True, nchunks)
+    for j in range(nj - 1, -1, -1):
+        _sweep_plane(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
+                     lam_i, lam_j, lam_k, beta, dq, plane, j, False, nchunks)
 
 
 @kernel
 def block_tridiag_solve(L, D, U, rhs, x, C, r, M, W8):
     """Block Thomas solve of L_i x_{i−1} + D_i x_i + U_i x_{i+1} = rhs_i
     (L, D, U (n, 4, 4), rhs, x (n, 4); L_0 and U_{n−1} ignored), with the
-    elimination of :func:`_solve_line` (for tests)."""
+    elimination of :func:`_sweep_plane` (for tests)."""
     n = D.shape[0]
     for i in range(n):
         b = [rhs[i, 0], rhs[i, 1], rhs[i, 2], rhs[i, 3]]

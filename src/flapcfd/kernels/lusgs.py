@@ -296,7 +296,9 @@ def wall_block_matrix(q, diag, lam_i, lam_j, lam_k, Si, Sj, Sk, Wi, Wj, Wk, slot
                       wf_slot, wf_face, wf_ds, beta, nu, dblk):
     """The wall cells' 4×4 blocks of :func:`wall_block_diagonal`, not
     inverted (the line solver of :mod:`flapcfd.kernels.lines` takes them
-    as they are; :func:`wall_block_diagonal` inverts them)."""
+    as they are, with ``wf_ds`` = 2|S_w|²/(d·S_w) in place of the compact
+    difference's 2(d·S_w)/|d|²; :func:`wall_block_diagonal` inverts
+    them)."""
     ns = slot_cell.shape[0]
     for s in range(ns):
         i, j, k = slot_cell[s, 0], slot_cell[s, 1], slot_cell[s, 2]

@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -190,10 +191,8 @@ class SolverSettings:
         (point-implicit LU-SGS in the ordering ``sweep``) or ``"iline"``
         (the same linearisation with every i line, wall to far field,
         solved as a block-tridiagonal system inside a symmetric
-        Gauss–Seidel over the lines, kblocks ordering, ``sweep`` ignored;
-        :mod:`flapcfd.kernels.lines`; on the paper grid it diverges, the
-        error growing in the span's wall cells, with FAS and without:
-        docs/solver.md, "Where a paper step's last cycles go").
+        Gauss–Seidel over the j planes, ``sweep`` ignored;
+        :mod:`flapcfd.kernels.lines`; docs/solver.md).
         ``"gmres"``: Jacobian-free Newton–Krylov: per Newton update a
         right-preconditioned GMRES on J δq = −R* (J v by a finite
         difference of R*, in the norm of the convergence test), the
@@ -221,10 +220,11 @@ class SolverSettings:
         coefficients are 8–10 times the i faces'); 1 (the default) is the
         cut row alone (docs/solver.md, "The sheet lines on more rows").
     line_refactor : int
-        With ``"iline"``: refactor the line operators every this many
-        sub-iterations (1: every one; larger keeps the factorisation of an
-        earlier iterate, refreshed at least at the first sub-iteration of
-        every step).
+        With ``"iline"``: 0 (the default): factor the line operators once
+        per physical step, at its first sweep (on every multigrid level);
+        n ≥ 1: also every n sweeps after that.  On the hover grids the
+        factorisation of the step's first iterate takes as few cycles as
+        one refreshed at every sweep (docs/solver.md).
     multigrid_levels : int
         FAS geometric multigrid in pseudo time (docs/solver.md, "Multigrid
         in pseudo time (FAS)"; :mod:`flapcfd.solver.multigrid`): 0 or 1
@@ -278,7 +278,7 @@ class SolverSettings:
     sweep: str = "kblocks"
     threads: int = 0
     relaxation: str = "lusgs"
-    line_refactor: int = 1
+    line_refactor: int = 0
     preconditioner: str = "lusgs"
     krylov_dim: int = 20
     krylov_tol: float = 0.05
@@ -336,8 +336,8 @@ class SolverSettings:
             raise ValueError(f"krylov_dim must be >= 1, got {self.krylov_dim}")
         if self.sheet_rows < 1:
             raise ValueError(f"sheet_rows must be >= 1, got {self.sheet_rows}")
-        if self.line_refactor < 1:
-            raise ValueError(f"line_refactor must be >= 1, got {self.line_refactor}")
+        if self.line_refactor < 0:
+            raise ValueError(f"line_refactor must be >= 0, got {self.line_refactor}")
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0, got {self.threads}")
         if self.multigrid_levels < 0:
@@ -382,7 +382,8 @@ class SolverSettings:
 CASE_KEYS = ("beta", "max_subiterations", "residual_drop", "convergence", "divergence_drop",
              "divergence_region", "divergence_distance", "loads_tolerance", "loads_window",
              "multigrid_levels", "mg_pre", "mg_post", "mg_coarse", "mg_cycle", "mg_prolong",
-             "mg_damping", "sheet_lines", "sheet_rows", "drop_reference_steps")
+             "mg_damping", "sheet_lines", "sheet_rows", "drop_reference_steps", "relaxation",
+             "line_refactor")
 
 
 def _loads_within(loads: Array, before: Array, tol: float) -> bool:
@@ -634,12 +635,14 @@ class FlowSolver:
     def _build_wall_blocks(self) -> None:
         """Tables of the wall cells' LU-SGS blocks: a block slot per cell
         with a wall face (``_wslot``, −1 elsewhere), per wall face its slot,
-        face index, orientation and 2(d·S)/|d|²."""
+        face index, orientation and the viscous coefficients of its blocks:
+        2(d·S)/|d|² for the LU-SGS sweeps (``_wf_ds``), 2|S|²/(d·S) for the
+        i lines (``_wf_dn``; :meth:`_blocks`)."""
         P = kn.PAD
         ni, nj, nk = self.shape
         self._wslot = np.full((ni, nj, nk), -1, dtype=np.int32)
         cells: list[tuple[int, int, int]] = []
-        faces, slots, ds = [], [], []
+        faces, slots, ds, dn = [], [], [], []
         for side in self._sides:
             if not side.has_wall:
                 continue
@@ -661,6 +664,7 @@ class FlowSolver:
                 slots.append(int(self._wslot[i, j, k]))
                 faces.append([ax, *face, 1 if hi else -1])
                 ds.append(2.0 * float(d @ s_out) / float(d @ d))
+                dn.append(2.0 * float(s_out @ s_out) / float(d @ s_out))
         self._wall_lists = (list(cells), list(faces), list(slots), list(ds))
         ns = max(len(cells), 1)
         self._slot_cell = np.zeros((ns, 3), dtype=np.int64)
@@ -669,13 +673,14 @@ class FlowSolver:
         self._wf_slot = np.array(slots, dtype=np.int64)
         self._wf_face = np.array(faces, dtype=np.int64).reshape(-1, 5)
         self._wf_ds = np.array(ds, dtype=np.float64)
+        self._wf_dn = np.array(dn, dtype=np.float64)
         self._dblk = np.zeros((ns, 4, 4))
         self._dblk_work = np.zeros((4, 8))
         self._no_slot: npt.NDArray[np.int32] | None = None  # all −1, made when needed
         self._nwall_cells = len(cells)
         self._line_work: tuple[Array, ...] | None = None  # made on first i-line sweep
         self._line_minv: Array | None = None
-        self._line_age = -1  # sub-iterations since the line factorisation
+        self._line_age = -1  # sweeps since the line factorisation (−1: none this step)
 
     def _ghost_centroids(self, nodes: Array) -> Array:
         """Cell centroids with ghosts: periodic images (translated by the
@@ -998,8 +1003,15 @@ class FlowSolver:
 
     def _blocks(self, invert: bool) -> tuple[npt.NDArray[np.int32], Array]:
         """(wslot, blocks) of the cells with a block diagonal for the
-        current iterate (the wall cells, with implicit_wall); the blocks
-        inverted if ``invert``."""
+        current iterate (the wall cells, with implicit_wall): inverted for
+        the LU-SGS sweeps (``invert``) with the compact difference's own
+        viscous coefficient 2(d·S)/|d|², as they are for the i lines with
+        the normal-distance estimate 2|S|²/(d·S) (the same on an orthogonal
+        cell, larger on a skewed one).  On a skewed wall cell the compact
+        difference is only part of the viscous flux's dependence on the
+        cell (the rest goes through the cell gradients), and with its own
+        coefficient the exact line solves diverged on the paper grid
+        (docs/solver.md, "Why the i lines diverged on the paper grid")."""
         st = self.settings
         if st.implicit_wall or not self._nwall_cells:
             if self._nwall_cells:
@@ -1011,7 +1023,7 @@ class FlowSolver:
                 else:
                     kn.wall_block_matrix(self._q, self._diag, *self._lam, *self._S, *self._W,
                                          self._slot_cell, self._wf_slot, self._wf_face,
-                                         self._wf_ds, st.beta, self.nu, self._dblk)
+                                         self._wf_dn, st.beta, self.nu, self._dblk)
             return self._wslot, self._dblk
         if self._no_slot is None:
             self._no_slot = np.full(self.shape, -1, dtype=np.int32)
@@ -1025,17 +1037,18 @@ class FlowSolver:
             self._line_minv = np.zeros((ni, nj, nk, 4, 4))
             self._line_work = (np.zeros((nj, nk, 4, 4)), np.zeros((nj, 4, 4)),
                                np.zeros((nj, 4, 4)), np.zeros((nj, 4, 8)))
+            self._line_plane = np.zeros((ni, nk, 4))
             self._line_age = -1
-        if self._line_age < 0 or self._line_age >= st.line_refactor:
+        if self._line_age < 0 or 0 < st.line_refactor <= self._line_age:
             wslot, dblk = self._blocks(invert=False)
             kn.iline_factor(self._q, self._diag, wslot, dblk, self._S[0], self._W[0],
                             self._lam[0], st.beta, self._line_minv, *self._line_work)
             self._line_age = 0
         self._line_age += 1
-        kn.iline_sweeps_kblocks(self._q, self._res if rhs is None else rhs, self._line_minv,
-                                self._sides[0].codes,
-                                int(st.implicit_cut), self._j_periodic * int(st.implicit_cut),
-                                *self._S, *self._W, *self._lam, st.beta, self._dq, KBLOCKS)
+        kn.iline_sweeps(self._q, self._res if rhs is None else rhs, self._line_minv,
+                        self._sides[0].codes, int(st.implicit_cut),
+                        self._j_periodic * int(st.implicit_cut), *self._S, *self._W, *self._lam,
+                        st.beta, self._dq, self._line_plane, numba.get_num_threads())
         if st.sheet_lines:
             self._sheet_relax(rhs)
         if update:
