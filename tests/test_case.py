@@ -120,6 +120,28 @@ def test_sheet_lines_reaches_the_solver_and_leaves_old_signatures_alone(hoverfly
     assert physics_signature(on)["cfd"]["sheet_lines"] is True
 
 
+def test_relaxation_keys_reach_the_solver_and_leave_old_signatures_alone(hoverfly_case):
+    """[cfd] relaxation and line_refactor set the solver's options; at their
+    defaults (LU-SGS, as before the keys existed) they stay out of the
+    physics signature; a relaxation the case files do not offer is refused
+    naming the key."""
+    from flapcfd.case import physics_signature
+    from flapcfd.solver.flow import SolverSettings
+
+    st = SolverSettings.from_case(hoverfly_case)
+    assert (st.relaxation, st.line_refactor) == ("lusgs", 0)
+    cfd = physics_signature(hoverfly_case)["cfd"]
+    assert "relaxation" not in cfd and "line_refactor" not in cfd
+    on = hoverfly_case.with_values(cfd={"relaxation": "iline", "line_refactor": 4})
+    st = SolverSettings.from_case(on)
+    assert (st.relaxation, st.line_refactor) == ("iline", 4)
+    assert physics_signature(on)["cfd"]["relaxation"] == "iline"
+    with pytest.raises(ConfigError, match="relaxation"):
+        hoverfly_case.with_values(cfd={"relaxation": "gmres"})
+    with pytest.raises(ConfigError, match="line_refactor"):
+        hoverfly_case.with_values(cfd={"line_refactor": -1})
+
+
 def test_sheet_rows_reaches_the_solver_and_leaves_old_signatures_alone(hoverfly_case):
     """[cfd] sheet_rows sets the solver's option; at its default (1, the
     cut row alone, as before the key existed) it stays out of the physics

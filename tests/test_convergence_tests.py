@@ -481,14 +481,15 @@ def test_drop_reference_key(repo_root):
 
 
 def test_the_converged_case_changes_only_the_iteration(repo_root):
-    """cases/hoverfly-converged.toml: the FAS settings measured in
-    docs/solver.md on top of cases/hoverfly.toml, nothing else."""
+    """cases/hoverfly-converged.toml: the FAS and i-line settings measured
+    in docs/solver.md on top of cases/hoverfly.toml, nothing else."""
     from flapcfd.case import load_case
 
     base = load_case(repo_root / "cases" / "hoverfly.toml")
     conv = load_case(repo_root / "cases" / "hoverfly-converged.toml")
     st = SolverSettings.from_case(conv)
     assert (st.multigrid_levels, st.mg_pre, st.mg_post, st.sheet_lines) == (5, 2, 2, True)
+    assert (st.relaxation, st.sheet_rows, st.line_refactor) == ("iline", 3, 0)
     assert (st.residual_drop, st.drop_reference_steps, st.divergence_region) == (1e-3, 96, "near")
     for table in set(base.tables) | set(conv.tables):
         if table in ("case", "cfd"):
@@ -497,4 +498,5 @@ def test_the_converged_case_changes_only_the_iteration(repo_root):
     changed = {k for k in set(base["cfd"]) | set(conv["cfd"])
                if base["cfd"].get(k) != conv["cfd"].get(k)}
     assert changed == {"multigrid_levels", "mg_pre", "mg_post", "sheet_lines", "residual_drop",
-                       "max_subiterations", "drop_reference_steps", "divergence_region"}
+                       "max_subiterations", "drop_reference_steps", "divergence_region",
+                       "sheet_rows", "relaxation"}

@@ -52,6 +52,8 @@ SIGNATURE_DEFAULTS = {
     ("cfd", "mg_damping"): 1.0,
     ("cfd", "sheet_lines"): False,
     ("cfd", "sheet_rows"): 1,
+    ("cfd", "relaxation"): "lusgs",
+    ("cfd", "line_refactor"): 0,
     ("cfd", "drop_reference_steps"): 0,
     ("cfd", "divergence_distance"): 2.0,
 }
@@ -249,6 +251,17 @@ CASE_SCHEMA: dict[str, Table] = {
             "loads_window": F(
                 "int", "convergence = 'loads': consecutive sub-iterations that must all be "
                 "within loads_tolerance", default=3, lo=1, hi=1000,
+            ),
+            "relaxation": F(
+                "str", "pseudo-time relaxation (the smoother of every multigrid level): "
+                "'lusgs' (point-implicit LU-SGS) or 'iline' (every i line, wall to far field, "
+                "solved exactly as a block-tridiagonal system inside a Gauss-Seidel sweep over "
+                "the j planes; docs/solver.md)", default="lusgs", choices=("lusgs", "iline"),
+            ),
+            "line_refactor": F(
+                "int", "relaxation = 'iline': 0: factor the line operators once per physical "
+                "step (at its first sweep); n >= 1: also every n sweeps after that",
+                default=0, lo=0, hi=1000,
             ),
             "multigrid_levels": F(
                 "int", "FAS geometric multigrid in pseudo time: 0 or 1: off; n >= 2: up to n "
