@@ -96,6 +96,38 @@ def hoverfly_motion(hoverfly_case):
     return FlappingKinematics.from_case(hoverfly_case)
 
 
+def _random_wing_solver(oh_grid, motion, seed):
+    """A solver on the tiny O-H grid (Re 400, Δt 0.05) with a random flow,
+    its frame at t = 0.2 and R* evaluated."""
+    nodes, k_wall = oh_grid
+    s = FlowSolver(nodes, k_wall, motion, 400.0, 0.05)
+    rng = np.random.default_rng(seed)
+    s.set_flow(0.2 * rng.standard_normal(s.shape), 0.5 * rng.standard_normal(s.shape + (3,)))
+    s._set_frame(0.2)
+    s.residual()
+    return s
+
+
+def _line_pivots(s, wslot, dblk):
+    """The i-line pivots of ``s``'s current iterate (kernels.iline_factor)."""
+    ni, nj, nk = s.shape
+    minv = np.zeros((ni, nj, nk, 4, 4))
+    kn.iline_factor(s._q, s._diag, wslot, dblk, s._S[0], s._W[0], s._lam[0], s.settings.beta,
+                    minv, np.zeros((nj, nk, 4, 4)), np.zeros((nj, 4, 4)), np.zeros((nj, 4, 4)),
+                    np.zeros((nj, 4, 8)))
+    return minv
+
+
+def _model_offdiag(qc, S, w, lam, beta):
+    """½A(q_c; S, W) − λI, the sweeps' neighbour block, in numpy."""
+    u = qc[1:]
+    m = np.zeros((4, 4))
+    m[0, 1:] = beta * S
+    m[1:, 0] = S
+    m[1:, 1:] = (u @ S - w) * np.eye(3) + np.outer(u, S)
+    return 0.5 * m - lam * np.eye(4)
+
+
 # --------------------------------------------------------------------------- manufactured solution
 def _trig(x, amp, k, ph, cos_mask):
     a = [k[d] * x[..., d] + ph[d] for d in range(3)]
@@ -567,12 +599,7 @@ def test_the_line_wall_block_takes_the_normal_distance_viscous_coefficient(oh_gr
     LU-SGS one with 2ν|S_w|²/(d·S_w) in place of the compact difference's
     2ν(d·S_w)/|d|² on the momentum diagonal (d from the cell centroid to
     its ghost's): larger wherever d is not normal to the wall."""
-    nodes, k_wall = oh_grid
-    s = FlowSolver(nodes, k_wall, hoverfly_motion, 400.0, 0.05)
-    rng = np.random.default_rng(6)
-    s.set_flow(0.2 * rng.standard_normal(s.shape), 0.5 * rng.standard_normal(s.shape + (3,)))
-    s._set_frame(0.2)
-    s.residual()
+    s = _random_wing_solver(oh_grid, hoverfly_motion, 6)
     lusgs = np.linalg.inv(s._blocks(invert=True)[1])
     line = s._blocks(invert=False)[1].copy()
     extra = np.zeros(len(lusgs))
@@ -609,12 +636,7 @@ def test_cut_and_periodic_coupling_is_one_lusgs_in_both_orderings(oh_grid, hover
     the sweeps (implicit_cut), the lexicographic order (one k block) and
     the hyperplane order factor the same (D + L) D⁻¹ (D + U): identical Δq,
     which differs from the sweeps with those ghosts frozen."""
-    nodes, k_wall = oh_grid
-    s = FlowSolver(nodes, k_wall, hoverfly_motion, 400.0, 0.05)
-    rng = np.random.default_rng(5)
-    s.set_flow(0.2 * rng.standard_normal(s.shape), 0.5 * rng.standard_normal(s.shape + (3,)))
-    s._set_frame(0.2)
-    s.residual()
+    s = _random_wing_solver(oh_grid, hoverfly_motion, 5)
     kn.wall_block_diagonal(s._q, s._diag, *s._lam, *s._S, *s._W, s._slot_cell, s._wf_slot,
                            s._wf_face, s._wf_ds, 10.0, s.nu, s._dblk, s._dblk_work)
     out = {}
@@ -662,20 +684,12 @@ def test_iline_pivots_solve_the_line_systems_exactly(oh_grid, hoverfly_motion):
     line's block-tridiagonal system [L_i, D_i, U_i], L_i = ½A(q_{i−1};
     −S_i, −W_i) − λ_i I, U_i = ½A(q_{i+1}; S_{i+1}, W_{i+1}) − λ_{i+1} I,
     built here in numpy (the wall block at i = 0 of the wall lines)."""
-    nodes, k_wall = oh_grid
-    s = FlowSolver(nodes, k_wall, hoverfly_motion, 400.0, 0.05)
-    rng = np.random.default_rng(2)
-    s.set_flow(0.2 * rng.standard_normal(s.shape), 0.5 * rng.standard_normal(s.shape + (3,)))
-    s._set_frame(0.2)
-    s.residual()
+    s = _random_wing_solver(oh_grid, hoverfly_motion, 2)
     beta = s.settings.beta
     kn.wall_block_matrix(s._q, s._diag, *s._lam, *s._S, *s._W, s._slot_cell, s._wf_slot,
                          s._wf_face, s._wf_dn, beta, s.nu, s._dblk)
     ni, nj, nk = s.shape
-    minv = np.zeros((ni, nj, nk, 4, 4))
-    kn.iline_factor(s._q, s._diag, s._wslot, s._dblk, s._S[0], s._W[0], s._lam[0], beta, minv,
-                    np.zeros((nj, nk, 4, 4)), np.zeros((nj, 4, 4)), np.zeros((nj, 4, 4)),
-                    np.zeros((nj, 4, 8)))
+    minv = _line_pivots(s, s._wslot, s._dblk)
     dq = np.zeros_like(s._dq)
     Sj, Sk = np.zeros_like(s._S[1]), np.zeros_like(s._S[2])
     Wj, Wk = np.zeros_like(s._W[1]), np.zeros_like(s._W[2])
@@ -687,15 +701,10 @@ def test_iline_pivots_solve_the_line_systems_exactly(oh_grid, hoverfly_motion):
     Si, Wi, li = s._S[0], s._W[0], s._lam[0]
 
     def blk(qc, S, w, lam):
-        u = qc[1:]
-        m = np.zeros((4, 4))
-        m[0, 1:] = beta * S
-        m[1:, 0] = S
-        m[1:, 1:] = (u @ S - w) * np.eye(3) + np.outer(u, S)
-        return 0.5 * m - lam * np.eye(4)
+        return _model_offdiag(qc, S, w, lam, beta)
 
     checked_wall = False
-    for j, k in ((0, 0), (5, 4), (nj - 1, nk - 1), (nj // 2, k_wall[0])):
+    for j, k in ((0, 0), (5, 4), (nj - 1, nk - 1), (nj // 2, s._k_wall[0])):
         A = np.zeros((4 * ni, 4 * ni))
         for i in range(ni):
             d = s._diag[i, j, k]
@@ -726,19 +735,11 @@ def test_iline_sweep_is_the_plane_gauss_seidel_with_jacobi_k_coupling(oh_grid, h
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
-    nodes, k_wall = oh_grid
-    s = FlowSolver(nodes, k_wall, hoverfly_motion, 400.0, 0.05)
-    rng = np.random.default_rng(4)
-    s.set_flow(0.2 * rng.standard_normal(s.shape), 0.5 * rng.standard_normal(s.shape + (3,)))
-    s._set_frame(0.2)
-    s.residual()
+    s = _random_wing_solver(oh_grid, hoverfly_motion, 4)
     beta = s.settings.beta
     wslot, dblk = s._blocks(invert=False)
     ni, nj, nk = s.shape
-    minv = np.zeros((ni, nj, nk, 4, 4))
-    kn.iline_factor(s._q, s._diag, wslot, dblk, s._S[0], s._W[0], s._lam[0], beta, minv,
-                    np.zeros((nj, nk, 4, 4)), np.zeros((nj, 4, 4)), np.zeros((nj, 4, 4)),
-                    np.zeros((nj, 4, 8)))
+    minv = _line_pivots(s, wslot, dblk)
     out = []
     for chunks in (1, 3):
         dq = np.zeros_like(s._dq)
@@ -751,12 +752,7 @@ def test_iline_sweep_is_the_plane_gauss_seidel_with_jacobi_k_coupling(oh_grid, h
     q = s._q[P:-P, P:-P, P:-P]
 
     def blk(qc, S, w, lam):
-        u = qc[1:]
-        m = np.zeros((4, 4))
-        m[0, 1:] = beta * S
-        m[1:, 0] = S
-        m[1:, 1:] = (u @ S - w) * np.eye(3) + np.outer(u, S)
-        return 0.5 * m - lam * np.eye(4)
+        return _model_offdiag(qc, S, w, lam, beta)
 
     n = ni * nj * nk
     parts = {name: sp.lil_matrix((4 * n, 4 * n)) for name in ("D", "L", "U", "K")}

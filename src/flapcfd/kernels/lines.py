@@ -42,12 +42,18 @@ from .lusgs import _invert4
 
 
 @kernel(inline="always")
-def _od(q, dq, Iq, Jq, Kq, Id, Jd, Kd, sx, sy, sz, w, lam, beta):
-    """[½ A(q[Iq,Jq,Kq]; S, W) − λ] Δq[Id,Jd,Kd]."""
-    d0, d1, d2, d3 = dq[Id, Jd, Kd, 0], dq[Id, Jd, Kd, 1], dq[Id, Jd, Kd, 2], dq[Id, Jd, Kd, 3]
+def _od_v(q, Iq, Jq, Kq, d0, d1, d2, d3, sx, sy, sz, w, lam, beta):
+    """[½ A(q[Iq,Jq,Kq]; S, W) − λ] d for a given vector d."""
     a0, a1, a2, a3 = ac_jac_times(q[Iq, Jq, Kq, 0], q[Iq, Jq, Kq, 1], q[Iq, Jq, Kq, 2],
                                   q[Iq, Jq, Kq, 3], sx, sy, sz, w, beta, d0, d1, d2, d3)
     return 0.5 * a0 - lam * d0, 0.5 * a1 - lam * d1, 0.5 * a2 - lam * d2, 0.5 * a3 - lam * d3
+
+
+@kernel(inline="always")
+def _od(q, dq, Iq, Jq, Kq, Id, Jd, Kd, sx, sy, sz, w, lam, beta):
+    """[½ A(q[Iq,Jq,Kq]; S, W) − λ] Δq[Id,Jd,Kd]."""
+    return _od_v(q, Iq, Jq, Kq, dq[Id, Jd, Kd, 0], dq[Id, Jd, Kd, 1], dq[Id, Jd, Kd, 2],
+                 dq[Id, Jd, Kd, 3], sx, sy, sz, w, lam, beta)
 
 
 @kernel(inline="always")
@@ -127,14 +133,6 @@ def iline_factor(q, diag, wslot, wblk, Si, Wi, lam_i, beta, Minv, Cw, M, B, W8):
                             for m in range(4):
                                 acc += Mj[a, m] * Bj[m, c]
                             Cw[j, k, a, c] = acc
-
-
-@kernel(inline="always")
-def _od_v(q, Iq, Jq, Kq, d0, d1, d2, d3, sx, sy, sz, w, lam, beta):
-    """[½ A(q[Iq,Jq,Kq]; S, W) − λ] d for a given vector d."""
-    a0, a1, a2, a3 = ac_jac_times(q[Iq, Jq, Kq, 0], q[Iq, Jq, Kq, 1], q[Iq, Jq, Kq, 2],
-                                  q[Iq, Jq, Kq, 3], sx, sy, sz, w, beta, d0, d1, d2, d3)
-    return 0.5 * a0 - lam * d0, 0.5 * a1 - lam * d1, 0.5 * a2 - lam * d2, 0.5 * a3 - lam * d3
 
 
 @kernel(inline="always")
