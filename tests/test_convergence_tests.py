@@ -500,3 +500,20 @@ def test_the_converged_case_changes_only_the_iteration(repo_root):
     assert changed == {"multigrid_levels", "mg_pre", "mg_post", "sheet_lines", "residual_drop",
                        "max_subiterations", "drop_reference_steps", "divergence_region",
                        "sheet_rows", "relaxation"}
+
+
+def test_the_converged_case_starts_from_rest_on_coarse(repo_root):
+    """From rest the first step's flow moves far from the iterate its line
+    operators were factored at; factored once per step they made the FAS
+    cycles diverge in the first step on coarse.  A cycle whose residual rose
+    has every level factor anew (docs/solver.md): the step converges."""
+    from flapcfd.case import load_case
+    from flapcfd.solver.run import make_setup
+
+    setup = make_setup(load_case(repo_root / "cases" / "hoverfly-converged.toml"), "coarse")
+    s = setup.solver
+    s.sub_history = []
+    info = s.step()
+    res = [r for r, _ in s.sub_history]
+    assert info.converged and info.n_sub <= 8, (info, res)
+    assert any(b > a for a, b in zip(res, res[1:]))  # it did rise once: the case it is about

@@ -221,10 +221,13 @@ class SolverSettings:
         cut row alone (docs/solver.md, "The sheet lines on more rows").
     line_refactor : int
         With ``"iline"``: 0 (the default): factor the line operators once
-        per physical step, at its first sweep (on every multigrid level);
-        n ≥ 1: also every n sweeps after that.  On the hover grids the
-        factorisation of the step's first iterate takes as few cycles as
-        one refreshed at every sweep (docs/solver.md).
+        per physical step, at its first sweep (on every multigrid level),
+        and again after any sub-iteration whose residual rose (the flow
+        has moved away from the factorisation: from rest, the first steps;
+        factored once they diverged on coarse); n ≥ 1: also every n sweeps
+        after that.  On the periodic hover the factorisation of the step's
+        first iterate takes as few cycles as one refreshed at every sweep
+        (docs/solver.md).
     multigrid_levels : int
         FAS geometric multigrid in pseudo time (docs/solver.md, "Multigrid
         in pseudo time (FAS)"; :mod:`flapcfd.solver.multigrid`): 0 or 1
@@ -1192,6 +1195,13 @@ class FlowSolver:
         self._first_norms = [*self._first_norms, (res0, d0, rs0)][-n:]
         return ref  # type: ignore[return-value]
 
+    def _refactor_lines(self, mg: Any) -> None:
+        """Have the next sweep of every level factor its line operators anew."""
+        self._line_age = -1
+        if mg is not None:
+            for c in mg.levels[1:]:
+                c._line_age = -1
+
     def step(self) -> StepInfo:
         """Advance one physical time step (sub-iterate to convergence or to
         ``max_subiterations``)."""
@@ -1201,7 +1211,7 @@ class FlowSolver:
         self._set_frame(t_new)
         self._qnm1[...] = self._qprev
         self._qn[...] = self._q[P:-P, P:-P, P:-P]
-        res0 = div0 = res = div = dl0 = dl = rs0 = 0.0
+        res0 = div0 = res = div = dl0 = dl = rs0 = res_last = 0.0
         ds0 = ds = math.nan
         n_sub = 0
         converged = False
@@ -1249,6 +1259,9 @@ class FlowSolver:
                     converged = converged or (calm >= st.loads_window and div_ok)
                 if converged or n_sub >= st.max_subiterations or not math.isfinite(res):
                     break
+                if st.relaxation == "iline" and m > 0 and res > res_last:
+                    self._refactor_lines(mg)  # the flow moved away from the factorisation
+                res_last = res
                 if st.relaxation == "gmres":
                     n_sub += self._newton_krylov_update(st.max_subiterations - n_sub)
                     continue
