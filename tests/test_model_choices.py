@@ -184,3 +184,38 @@ def test_command_line_errors(tmp_path, capsys):
     assert "drop the files" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         mc.main(["qs", "--from-json", "--no-doc"])
+
+
+def test_cfd_keeps_the_variants_whose_files_a_new_checkout_lacks(quick, tmp_path, capsys):
+    """Results stay out of git: the variants of the last rendering whose
+    files are not read now stay, marked kept; a file read now replaces its
+    kept numbers; ``--fresh`` reads the files alone."""
+    _, work = quick
+    doc = tmp_path / "choices.md"
+    study = tmp_path / "study"
+    study.mkdir()
+    (study / "pipeline3-coarse-axis0.4.h5").write_bytes((work / "axis-0.4.h5").read_bytes())
+    assert mc.main(["cfd", str(work / "default.h5"), "--study-dir", str(study),
+                    "--doc", str(doc)]) == 0
+    first = markdown.section_data(doc, "model-choices-cfd")
+    assert [v["name"] for v in first["variants"]] == ["pipeline3-coarse-axis0.4", "default"]
+    (study / "pipeline3-coarse-axis0.4.h5").unlink()  # a new checkout: only another file
+    (study / "pipeline3-coarse-axis0.4-r1-0.538.h5").write_bytes(
+        (work / "r1-0.538.h5").read_bytes())
+    assert mc.main(["cfd", "--study-dir", str(study), "--doc", str(doc)]) == 0
+    data = markdown.section_data(doc, "model-choices-cfd")
+    names = [v["name"] for v in data["variants"]]
+    assert names == ["pipeline3-coarse-axis0.4", "default", "pipeline3-coarse-axis0.4-r1-0.538"]
+    assert [bool(v.get("kept")) for v in data["variants"]] == [True, True, False]
+    assert data["variants"][0]["derivatives"] == first["variants"][0]["derivatives"]
+    assert not any("pipeline3-coarse-axis0.4.h5" in p for p in data["missing"])
+    text = doc.read_text()
+    assert ("kept at an earlier rendering (their results files were not read this time): "
+            "`pipeline3-coarse-axis0.4`, `default`.") in text
+    # the r1 variant's change is taken against the kept axis variant at the same axis
+    cal = mc.calibration(data)
+    assert "pipeline3-coarse-axis0.4-r1-0.538" in cal["quasi-steady"]["Ma2"]["shifts"]
+    capsys.readouterr()
+    assert mc.main(["cfd", "--fresh", "--study-dir", str(study), "--doc", str(doc)]) == 0
+    data = markdown.section_data(doc, "model-choices-cfd")
+    assert [v["name"] for v in data["variants"]] == ["pipeline3-coarse-axis0.4-r1-0.538"]

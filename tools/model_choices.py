@@ -16,6 +16,10 @@ three-point pipelines per pitch axis on smoke and coarse, :func:`cfd_files`,
 and its other ``pipeline3-*.h5``, in ``--study-dir``, default
 ``results/studies/pipelines``) that exist, and any other results files
 given; it runs nothing and reports which of the expected files are missing.
+Results stay out of git, so a new checkout holds only the files its own
+study wrote: ``cfd`` keeps the variants of the last rendering (its kept
+numbers) whose files it does not find, marked as kept (``--fresh``: only
+the files read now), so that a study spread over several sessions adds up.
 
 Both print the tables and write them into the section ``model-choices-qs``
 or ``model-choices-cfd`` of the page, with the numbers they are rendered
@@ -65,7 +69,8 @@ from tools import markdown
 
 __all__ = [
     "VARIANTS", "RECOMMENDED", "CALIBRATION", "VALIDATION", "Variant", "cfd_files",
-    "read_results", "qs_data", "cfd_data", "calibration", "sensitivity", "validation",
+    "read_results", "qs_data", "cfd_data", "merge_kept", "calibration", "sensitivity",
+    "validation",
     "qs_markdown",
     "cfd_markdown", "main",
 ]
@@ -314,6 +319,24 @@ def cfd_data(paths: list[str | Path]) -> dict[str, Any]:
         found.append(res)
     return {"model": "cfd", "published": _published(), "variants": found,
             "missing": missing, "unfinished": unfinished, "recommended": None}
+
+
+def merge_kept(data: dict[str, Any], kept: dict[str, Any] | None) -> dict[str, Any]:
+    """``data`` (from :func:`cfd_data`) with the variants of an earlier
+    rendering (``kept``, the section's kept numbers) whose files are not
+    read now: results stay out of git, so a new checkout has only the files
+    its own study wrote.  A variant read now replaces its kept numbers; the
+    order is the kept one, the new variants after it.  The kept variants are
+    marked ``"kept": True`` and leave the missing list."""
+    if not kept:
+        return data
+    now = {v["name"]: v for v in data["variants"]}
+    merged = [now.pop(v["name"]) if v["name"] in now else {**v, "kept": True}
+              for v in kept.get("variants", ())]
+    merged += list(now.values())
+    names = {v["name"] for v in merged}
+    return {**data, "variants": merged,
+            "missing": [p for p in data["missing"] if Path(p).stem not in names]}
 
 
 # ---------------------------------------------------------------------------
@@ -582,6 +605,10 @@ def cfd_markdown(data: dict[str, Any]) -> str:
                                                    for p in data["missing"]) + ".")
     if data["unfinished"]:
         parts.append("Not finished: " + "; ".join(data["unfinished"]) + ".")
+    kept = [v["name"] for v in data["variants"] if v.get("kept")]
+    if kept:
+        parts.append("From the numbers kept at an earlier rendering (their results files "
+                     "were not read this time): " + ", ".join(f"`{n}`" for n in kept) + ".")
     parts.append("Written by `python -m tools.model_choices cfd` (reads the files of "
                  "`python -m tools.fidelity_study run`; runs nothing).")
     return "\n\n".join(parts)
@@ -611,6 +638,9 @@ def main(argv: list[str] | None = None) -> int:
                            "the study's")
             s.add_argument("--study-dir", default=str(STUDY_DIR),
                            help="folder of the study's pipeline files")
+            s.add_argument("--fresh", action="store_true",
+                           help="only the files read now (default: also the variants kept "
+                           "at the last rendering whose files are not here)")
     args = p.parse_args(argv)
     if args.from_json and args.no_doc:
         p.error("--from-json rewrites the section from its kept numbers; --no-doc writes nothing")
@@ -625,6 +655,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             files = [*cfd_files(args.study_dir), *_other_files(args.study_dir), *args.files]
             data = cfd_data(files)
+            if not args.fresh and markdown.data_path(args.doc, args.section).exists():
+                data = merge_kept(data, markdown.section_data(args.doc, args.section))
         text = render(data)
     except (OSError, ValueError, KeyError) as e:
         print(f"python -m tools.model_choices: error: {e}", file=sys.stderr)
