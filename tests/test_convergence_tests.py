@@ -10,6 +10,7 @@ from a perturbed flow, and the case-file keys with their errors.
 """
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -502,18 +503,24 @@ def test_the_converged_case_changes_only_the_iteration(repo_root):
                        "sheet_rows", "relaxation"}
 
 
-def test_the_converged_case_starts_from_rest_on_coarse(repo_root):
-    """From rest the first step's flow moves far from the iterate its line
-    operators were factored at; factored once per step they made the FAS
-    cycles diverge in the first step on coarse.  A cycle whose residual rose
-    has every level factor anew (docs/solver.md): the step converges."""
+def test_the_converged_case_starts_from_rest(repo_root, monkeypatch):
+    """From rest the first steps' flow moves far from the iterate the line
+    operators were factored at: factored once per step (and again only after
+    a residual rise) the FAS cycles diverged in the first step on medium
+    (and paper).  In the first steps from rest the lines are factored at
+    every sweep while the residual is above a tenth of the step's first,
+    later once a cycle while it is (docs/solver.md): the step converges."""
     from flapcfd.case import load_case
+    from flapcfd.solver import flow
     from flapcfd.solver.run import make_setup
 
-    setup = make_setup(load_case(repo_root / "cases" / "hoverfly-converged.toml"), "coarse")
+    setup = make_setup(load_case(repo_root / "cases" / "hoverfly-converged.toml"), "medium")
     s = setup.solver
-    s.sub_history = []
+    rest = s.state()
     info = s.step()
-    res = [r for r, _ in s.sub_history]
-    assert info.converged and info.n_sub <= 8, (info, res)
-    assert any(b > a for a, b in zip(res, res[1:]))  # it did rise once: the case it is about
+    assert info.converged and info.n_sub <= 8, info
+    s.load_state(rest)
+    monkeypatch.setattr(flow, "REST_STEPS", 0)
+    monkeypatch.setattr(flow, "REFACTOR_ABOVE", math.inf)
+    with pytest.raises(flow.SolverDivergence):
+        s.step()

@@ -261,7 +261,8 @@ CASE_SCHEMA: dict[str, Table] = {
             "line_refactor": F(
                 "int", "relaxation = 'iline': 0: factor the line operators once per physical "
                 "step (at its first sweep), and again after a sub-iteration whose residual "
-                "rose; n >= 1: also every n sweeps after that",
+                "rose or is above a tenth of the step's first (the first steps from rest: at "
+                "every sweep while it is); n >= 1: also every n sweeps after that",
                 default=0, lo=0, hi=1000,
             ),
             "multigrid_levels": F(

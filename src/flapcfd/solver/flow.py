@@ -71,6 +71,15 @@ MG_CYCLES = ("V", "W")
 MG_PROLONGATIONS = ("injection", "trilinear")
 #: span blocks of the kblocks orderings
 KBLOCKS = 2
+#: relaxation "iline" with line_refactor = 0: the lines are factored anew
+#: after a sub-iteration whose residual rose or is still above this fraction
+#: of the step's first (the flow is still far from the step's first iterate:
+#: from rest)
+REFACTOR_ABOVE = 0.1
+#: ... and in the first this many steps of a run from rest at every sweep
+#: while it is above that fraction (the first step's flow moves so far that
+#: one factorisation per cycle diverged on the paper grid)
+REST_STEPS = 2
 #: sub-iteration convergence tests (``SolverSettings.convergence``): the
 #: residual over the whole grid, the residual over the wing's span sections
 #: only, or the change of the wall loads; each together with the L2 ∇·u drop
@@ -222,12 +231,14 @@ class SolverSettings:
     line_refactor : int
         With ``"iline"``: 0 (the default): factor the line operators once
         per physical step, at its first sweep (on every multigrid level),
-        and again after any sub-iteration whose residual rose (the flow
-        has moved away from the factorisation: from rest, the first steps;
-        factored once they diverged on coarse); n ≥ 1: also every n sweeps
-        after that.  On the periodic hover the factorisation of the step's
-        first iterate takes as few cycles as one refreshed at every sweep
-        (docs/solver.md).
+        and again after any sub-iteration whose residual rose or is still
+        above :data:`REFACTOR_ABOVE` of the step's first, in the first
+        :data:`REST_STEPS` steps from rest at every sweep while it is above
+        (the flow has moved away from the factorisation; factored once per
+        step the first step from rest diverged on coarse, medium and
+        paper); n ≥ 1: also every n sweeps after that.  On the periodic
+        hover the factorisation of the step's first iterate takes as few
+        cycles as one refreshed at every sweep (docs/solver.md).
     multigrid_levels : int
         FAS geometric multigrid in pseudo time (docs/solver.md, "Multigrid
         in pseudo time (FAS)"; :mod:`flapcfd.solver.multigrid`): 0 or 1
@@ -684,6 +695,7 @@ class FlowSolver:
         self._line_work: tuple[Array, ...] | None = None  # made on first i-line sweep
         self._line_minv: Array | None = None
         self._line_age = -1  # sweeps since the line factorisation (−1: none this step)
+        self._line_eager = False  # factor the lines at every sweep (early steps from rest)
 
     def _ghost_centroids(self, nodes: Array) -> Array:
         """Cell centroids with ghosts: periodic images (translated by the
@@ -1042,7 +1054,7 @@ class FlowSolver:
                                np.zeros((nj, 4, 4)), np.zeros((nj, 4, 8)))
             self._line_plane = np.zeros((ni, nk, 4))
             self._line_age = -1
-        if self._line_age < 0 or 0 < st.line_refactor <= self._line_age:
+        if self._line_age < 0 or 0 < st.line_refactor <= self._line_age or self._line_eager:
             wslot, dblk = self._blocks(invert=False)
             kn.iline_factor(self._q, self._diag, wslot, dblk, self._S[0], self._W[0],
                             self._lam[0], st.beta, self._line_minv, *self._line_work)
@@ -1195,12 +1207,14 @@ class FlowSolver:
         self._first_norms = [*self._first_norms, (res0, d0, rs0)][-n:]
         return ref  # type: ignore[return-value]
 
-    def _refactor_lines(self, mg: Any) -> None:
-        """Have the next sweep of every level factor its line operators anew."""
-        self._line_age = -1
-        if mg is not None:
-            for c in mg.levels[1:]:
-                c._line_age = -1
+    def _refactor_lines(self, mg: Any, eager: bool, now: bool) -> None:
+        """Have every level factor its line operators at every sweep
+        (``eager``) or as ``line_refactor`` says, and anew at the next sweep
+        (``now``)."""
+        for s in (self, *(mg.levels[1:] if mg is not None else ())):
+            s._line_eager = eager
+            if now:
+                s._line_age = -1
 
     def step(self) -> StepInfo:
         """Advance one physical time step (sub-iterate to convergence or to
@@ -1221,8 +1235,9 @@ class FlowSolver:
         drop, ddrop = st.residual_drop, st.div_drop
         loads_prev: Array | None = None
         calm = 0  # consecutive sub-iterations with the loads within tolerance
-        self._line_age = -1
         mg = self.multigrid()
+        from_rest = self.step_count < REST_STEPS
+        self._refactor_lines(mg, from_rest and st.relaxation == "iline", True)
         with self._threads():
             if mg is not None:
                 mg.start_step(t_new)
@@ -1259,8 +1274,9 @@ class FlowSolver:
                     converged = converged or (calm >= st.loads_window and div_ok)
                 if converged or n_sub >= st.max_subiterations or not math.isfinite(res):
                     break
-                if st.relaxation == "iline" and m > 0 and res > res_last:
-                    self._refactor_lines(mg)  # the flow moved away from the factorisation
+                if st.relaxation == "iline" and m > 0:  # has the flow moved away from it?
+                    far = res > REFACTOR_ABOVE * res0
+                    self._refactor_lines(mg, from_rest and far, far or res > res_last)
                 res_last = res
                 if st.relaxation == "gmres":
                     n_sub += self._newton_krylov_update(st.max_subiterations - n_sub)
