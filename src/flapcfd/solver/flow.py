@@ -71,10 +71,10 @@ MG_CYCLES = ("V", "W")
 MG_PROLONGATIONS = ("injection", "trilinear")
 #: span blocks of the kblocks orderings
 KBLOCKS = 2
-#: relaxation "iline" with line_refactor = 0: the lines are factored anew
-#: after a sub-iteration whose residual rose or is still above this fraction
-#: of the step's first (the flow is still far from the step's first iterate:
-#: from rest)
+#: relaxation "iline": the lines of every level are factored anew after a
+#: sub-iteration whose residual rose or is still above this fraction of the
+#: step's first (the flow is still far from the step's first iterate: from
+#: rest; FlowSolver._refactor_lines)
 REFACTOR_ABOVE = 0.1
 #: ... and in the first this many steps of a run from rest at every sweep
 #: while it is above that fraction (the first step's flow moves so far that

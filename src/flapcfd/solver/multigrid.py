@@ -225,7 +225,6 @@ class Multigrid:
             ii, jj, kk = tr.idx
             restrict_mean(f._qn, 0, f._vol, ii, jj, kk, c._vol, c._qn, 0)
             restrict_mean(f._qnm1, 0, f._vol, ii, jj, kk, c._vol, c._qnm1, 0)
-            c._line_age = -1
 
     def cycle(self, level: int = 0, fresh: bool = True) -> None:
         """One FAS cycle on ``level``; ``fresh``: its work array already
