@@ -695,7 +695,7 @@ def test_iline_pivots_solve_the_line_systems_exactly(oh_grid, hoverfly_motion):
     Wj, Wk = np.zeros_like(s._W[1]), np.zeros_like(s._W[2])
     lj, lk = np.zeros_like(s._lam[1]), np.zeros_like(s._lam[2])
     kn.iline_sweeps(s._q, s._res, minv, s._sides[0].codes, 0, 0, s._S[0], Sj, Sk, s._W[0], Wj,
-                    Wk, s._lam[0], lj, lk, beta, dq, np.zeros((ni, nk, 4)), 3)
+                    Wk, s._lam[0], lj, lk, beta, dq, np.zeros((ni, nj, nk, 4)), 3)
     P = kn.PAD
     q = s._q[P:-P, P:-P, P:-P]
     Si, Wi, li = s._S[0], s._W[0], s._lam[0]
@@ -744,9 +744,20 @@ def test_iline_sweep_is_the_plane_gauss_seidel_with_jacobi_k_coupling(oh_grid, h
     for chunks in (1, 3):
         dq = np.zeros_like(s._dq)
         kn.iline_sweeps(s._q, s._res, minv, s._sides[0].codes, 0, 0, *s._S, *s._W, *s._lam,
-                        beta, dq, np.zeros((ni, nk, 4)), chunks)
+                        beta, dq, np.zeros((ni, nj, nk, 4)), chunks)
         out.append(dq)
     assert np.array_equal(out[0], out[1])
+    # with the cut mirror and the periodic neighbour the chunks still sweep
+    # on their own (both couple lines of the same k)
+    cut = []
+    for chunks in (1, 2, 5):
+        dq = np.zeros_like(s._dq)
+        kn.iline_sweeps(s._q, s._res, minv, s._sides[0].codes, 1, s._j_periodic, *s._S, *s._W,
+                        *s._lam, beta, dq, np.zeros((ni, nj, nk, 4)), chunks)
+        cut.append(dq)
+    assert s._j_periodic and (s._sides[0].codes == kn.CUT).any()
+    assert not np.array_equal(cut[0], out[0])
+    assert np.array_equal(cut[0], cut[1]) and np.array_equal(cut[0], cut[2])
     P = kn.PAD
     got = out[0][P:-P, P:-P, P:-P].reshape(-1)
     q = s._q[P:-P, P:-P, P:-P]

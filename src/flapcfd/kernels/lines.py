@@ -21,7 +21,8 @@ then backward, from Δq = 0), the line relaxation of INS3D (Rogers & Kwak)
 with the lines of one plane independent of each other — the k coupling,
 the weakest of the three on the wing grids, taken Jacobi-wise (left out
 of the forward pass, with the forward Δq in the backward one) — so that
-a plane's lines are swept together, k-contiguously, in parallel.  With
+each thread can take a range of k and sweep its lines through all the
+planes, k-contiguously, without waiting for the others.  With
 the k coupling dropped this is (D̃ + L)D̃⁻¹(D̃ + U)Δq = −R*, D̃ the line
 blocks, the LU-SGS form with the line operator as its diagonal.
 
@@ -136,12 +137,12 @@ def iline_factor(q, diag, wslot, wblk, Si, Wi, lam_i, beta, Minv, Cw, M, B, W8):
 
 
 @kernel(inline="always")
-def _plane_rhs(q, res, dq, plane, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, i, j, k,
+def _plane_rhs(q, res, dq, dqf, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, i, j, k,
                fwd, cut0, cut_implicit, j_periodic):
     """−R*_c − the explicit neighbours of :func:`iline_sweeps`: forward, the
     plane j − 1 (and the mirror across the cut when its plane came
     earlier); backward, the planes j ± 1 with their latest Δq, the lines
-    k ± 1 with their forward Δq (``plane``), the mirror."""
+    k ± 1 with their forward Δq (``dqf``), the mirror."""
     nj, nk = res.shape[1], res.shape[2]
     I, J, K = i + PAD, j + PAD, k + PAD
     o0 = o1 = o2 = o3 = 0.0
@@ -176,16 +177,16 @@ def _plane_rhs(q, res, dq, plane, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, b
         o3 += a[3]
     if not fwd:
         if k > 0:
-            a = _od_v(q, I, J, K - 1, plane[i, k - 1, 0], plane[i, k - 1, 1],
-                      plane[i, k - 1, 2], plane[i, k - 1, 3], -Sk[i, j, k, 0], -Sk[i, j, k, 1],
+            a = _od_v(q, I, J, K - 1, dqf[i, j, k - 1, 0], dqf[i, j, k - 1, 1],
+                      dqf[i, j, k - 1, 2], dqf[i, j, k - 1, 3], -Sk[i, j, k, 0], -Sk[i, j, k, 1],
                       -Sk[i, j, k, 2], -Wk[i, j, k], lam_k[i, j, k], beta)
             o0 += a[0]
             o1 += a[1]
             o2 += a[2]
             o3 += a[3]
         if k < nk - 1:
-            a = _od_v(q, I, J, K + 1, plane[i, k + 1, 0], plane[i, k + 1, 1],
-                      plane[i, k + 1, 2], plane[i, k + 1, 3], Sk[i, j, k + 1, 0],
+            a = _od_v(q, I, J, K + 1, dqf[i, j, k + 1, 0], dqf[i, j, k + 1, 1],
+                      dqf[i, j, k + 1, 2], dqf[i, j, k + 1, 3], Sk[i, j, k + 1, 0],
                       Sk[i, j, k + 1, 1], Sk[i, j, k + 1, 2], Wk[i, j, k + 1],
                       lam_k[i, j, k + 1], beta)
             o0 += a[0]
@@ -203,72 +204,79 @@ def _plane_rhs(q, res, dq, plane, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, b
             -res[i, j, k, 3] - o3)
 
 
-@kernel(parallel=True)
-def _sweep_plane(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
-                 lam_j, lam_k, beta, dq, plane, j, fwd, nchunks):
-    """The i lines of plane j, all k at once (each chunk of k walks i
-    outermost, so that its lines' cells are read k-contiguously)."""
-    ni, nk = res.shape[0], res.shape[2]
+@kernel(inline="always")
+def _chunk_lines(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
+                 lam_j, lam_k, beta, dq, dqf, j, fwd, ka, kb):
+    """The i lines k = ka … kb − 1 of plane j, solved exactly (i outermost,
+    so that the lines' cells are read k-contiguously)."""
+    ni = res.shape[0]
     J = j + PAD
-    if not fwd:
-        for k in prange(nk):
-            for i in range(ni):
-                for c in range(4):
-                    plane[i, k, c] = dq[i + PAD, J, k + PAD, c]
-    for ch in prange(nchunks):
-        ka, kb = ch * nk // nchunks, (ch + 1) * nk // nchunks
-        for i in range(ni):
-            I = i + PAD
-            for k in range(ka, kb):
-                K = k + PAD
-                b0, b1, b2, b3 = _plane_rhs(q, res, dq, plane, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
-                                            lam_j, lam_k, beta, i, j, k, fwd, cut0,
-                                            cut_implicit, j_periodic)
-                if i > 0:
-                    a = _od(q, dq, I - 1, J, K, I - 1, J, K, -Si[i, j, k, 0], -Si[i, j, k, 1],
-                            -Si[i, j, k, 2], -Wi[i, j, k], lam_i[i, j, k], beta)
-                    b0 -= a[0]
-                    b1 -= a[1]
-                    b2 -= a[2]
-                    b3 -= a[3]
-                for c in range(4):
-                    dq[I, J, K, c] = (Minv[i, j, k, c, 0] * b0 + Minv[i, j, k, c, 1] * b1
-                                      + Minv[i, j, k, c, 2] * b2 + Minv[i, j, k, c, 3] * b3)
-        for i in range(ni - 2, -1, -1):
-            I = i + PAD
-            for k in range(ka, kb):
-                K = k + PAD
-                a = _od(q, dq, I + 1, J, K, I + 1, J, K, Si[i + 1, j, k, 0], Si[i + 1, j, k, 1],
-                        Si[i + 1, j, k, 2], Wi[i + 1, j, k], lam_i[i + 1, j, k], beta)
-                for c in range(4):
-                    dq[I, J, K, c] -= (Minv[i, j, k, c, 0] * a[0] + Minv[i, j, k, c, 1] * a[1]
-                                       + Minv[i, j, k, c, 2] * a[2] + Minv[i, j, k, c, 3] * a[3])
+    for i in range(ni):
+        I = i + PAD
+        for k in range(ka, kb):
+            K = k + PAD
+            b0, b1, b2, b3 = _plane_rhs(q, res, dq, dqf, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
+                                        lam_j, lam_k, beta, i, j, k, fwd, cut0,
+                                        cut_implicit, j_periodic)
+            if i > 0:
+                a = _od(q, dq, I - 1, J, K, I - 1, J, K, -Si[i, j, k, 0], -Si[i, j, k, 1],
+                        -Si[i, j, k, 2], -Wi[i, j, k], lam_i[i, j, k], beta)
+                b0 -= a[0]
+                b1 -= a[1]
+                b2 -= a[2]
+                b3 -= a[3]
+            for c in range(4):
+                dq[I, J, K, c] = (Minv[i, j, k, c, 0] * b0 + Minv[i, j, k, c, 1] * b1
+                                  + Minv[i, j, k, c, 2] * b2 + Minv[i, j, k, c, 3] * b3)
+    for i in range(ni - 2, -1, -1):
+        I = i + PAD
+        for k in range(ka, kb):
+            K = k + PAD
+            a = _od(q, dq, I + 1, J, K, I + 1, J, K, Si[i + 1, j, k, 0], Si[i + 1, j, k, 1],
+                    Si[i + 1, j, k, 2], Wi[i + 1, j, k], lam_i[i + 1, j, k], beta)
+            for c in range(4):
+                dq[I, J, K, c] -= (Minv[i, j, k, c, 0] * a[0] + Minv[i, j, k, c, 1] * a[1]
+                                   + Minv[i, j, k, c, 2] * a[2] + Minv[i, j, k, c, 3] * a[3])
 
 
-@kernel
+@kernel(parallel=True)
 def iline_sweeps(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
-                 lam_j, lam_k, beta, dq, plane, nchunks):
+                 lam_j, lam_k, beta, dq, dqf, nchunks):
     """Δq (padded, ghosts must be zero) from one forward and one backward
     line Gauss–Seidel pass over the j planes, the i lines solved exactly
     (pivots ``Minv`` from :func:`iline_factor`), the lines of a plane
     independent of each other (the k coupling Jacobi: dropped in the
-    forward pass, from the forward Δq in the backward one).  ``plane``
-    (ni, nk, 4) work.  The result depends on neither ``nchunks`` nor the
-    number of threads."""
-    nj = res.shape[1]
-    for j in range(nj):
-        _sweep_plane(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
-                     lam_i, lam_j, lam_k, beta, dq, plane, j, True, nchunks)
-    for j in range(nj - 1, -1, -1):
-        _sweep_plane(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
-                     lam_i, lam_j, lam_k, beta, dq, plane, j, False, nchunks)
+    forward pass, from the forward Δq in the backward one).
+
+    The k range is cut into ``nchunks`` chunks, and each chunk's lines go
+    through all the planes on their own: in the forward pass a line couples
+    only to lines of the same k (planes j ± 1, the mirror across the cut,
+    the periodic neighbour), and in the backward pass the k ± 1 lines enter
+    with their forward Δq, kept in ``dqf`` (ni, nj, nk, 4).  So a sweep is
+    two parallel regions, not one or two per plane.  The result depends on
+    neither ``nchunks`` nor the number of threads."""
+    ni, nj, nk = res.shape[0], res.shape[1], res.shape[2]
+    for ch in prange(nchunks):
+        ka, kb = ch * nk // nchunks, (ch + 1) * nk // nchunks
+        for j in range(nj):
+            _chunk_lines(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
+                         lam_i, lam_j, lam_k, beta, dq, dqf, j, True, ka, kb)
+            for i in range(ni):
+                for k in range(ka, kb):
+                    for c in range(4):
+                        dqf[i, j, k, c] = dq[i + PAD, j + PAD, k + PAD, c]
+    for ch in prange(nchunks):
+        ka, kb = ch * nk // nchunks, (ch + 1) * nk // nchunks
+        for j in range(nj - 1, -1, -1):
+            _chunk_lines(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
+                         lam_i, lam_j, lam_k, beta, dq, dqf, j, False, ka, kb)
 
 
 @kernel
 def block_tridiag_solve(L, D, U, rhs, x, C, r, M, W8):
     """Block Thomas solve of L_i x_{i−1} + D_i x_i + U_i x_{i+1} = rhs_i
     (L, D, U (n, 4, 4), rhs, x (n, 4); L_0 and U_{n−1} ignored), with the
-    elimination of :func:`_sweep_plane` (for tests)."""
+    elimination of :func:`iline_sweeps` (for tests)."""
     n = D.shape[0]
     for i in range(n):
         b = [rhs[i, 0], rhs[i, 1], rhs[i, 2], rhs[i, 3]]

@@ -1052,7 +1052,7 @@ class FlowSolver:
             self._line_minv = np.zeros((ni, nj, nk, 4, 4))
             self._line_work = (np.zeros((nj, nk, 4, 4)), np.zeros((nj, 4, 4)),
                                np.zeros((nj, 4, 4)), np.zeros((nj, 4, 8)))
-            self._line_plane = np.zeros((ni, nk, 4))
+            self._line_forward = np.zeros((ni, nj, nk, 4))
             self._line_age = -1
         if self._line_age < 0 or 0 < st.line_refactor <= self._line_age or self._line_eager:
             wslot, dblk = self._blocks(invert=False)
@@ -1063,7 +1063,7 @@ class FlowSolver:
         kn.iline_sweeps(self._q, self._res if rhs is None else rhs, self._line_minv,
                         self._sides[0].codes, int(st.implicit_cut),
                         self._j_periodic * int(st.implicit_cut), *self._S, *self._W, *self._lam,
-                        st.beta, self._dq, self._line_plane, numba.get_num_threads())
+                        st.beta, self._dq, self._line_forward, numba.get_num_threads())
         if st.sheet_lines:
             self._sheet_relax(rhs)
         if update:
