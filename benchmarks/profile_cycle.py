@@ -40,7 +40,7 @@ from subiter_convergence import setting_value  # noqa: E402
 METHODS = ("residual", "_sweep", "_sheet_relax", "_boundaries_and_gradients", "_blocks")
 KERNELS = ("add_jk_fluxes", "add_i_fluxes", "add_sources", "cell_gradients", "fill_ghosts",
            "fill_ghost_gradients", "wall_pressure", "apply_update", "jline_sheet_relax",
-           "iline_factor", "iline_sweeps", "lusgs_sweeps_kblocks", "wall_block_diagonal")
+           "iline_factor", "iline_sweeps", "wall_block_diagonal")
 TRANSFERS = ("restrict_mean", "fas_forcing", "prolong_correction")
 
 
