@@ -32,7 +32,7 @@ import numba
 import flapcfd.kernels as kn
 from flapcfd.case import load_case
 from flapcfd.solver import flow, multigrid
-from flapcfd.solver.run import initial_flow, make_setup
+from flapcfd.solver.run import initial_flow, make_setup, read_record
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from subiter_convergence import setting_value  # noqa: E402
@@ -86,15 +86,21 @@ def instrument(timers: Timers, fine_shape: tuple[int, ...]) -> None:
 def solver_from(case_path: str, level: str, start: str | None, sets: list[str],
                 threads: int = 0) -> Any:
     """The case's solver on ``level`` (``threads`` numba threads, 0: all),
-    from ``start``'s checkpoint if given, its settings with the KEY=VALUE
+    from ``start``'s checkpoint if given (a checkpoint within a cycle only
+    on its own level, taken as it is), its settings with the KEY=VALUE
     overrides ``sets``."""
     case = load_case(case_path)
     setup = make_setup(case, level, threads=threads)
     s = setup.solver
     if start:
-        _, state, how = initial_flow(start, case, level, setup)
-        s.load_state(state)
-        print(f"initial flow {start}: {how or 'the checkpoint as it is'}")
+        rec = read_record(start)
+        if rec.state is not None and rec.steps % rec.steps_per_cycle and rec.level == level:
+            s.load_state(rec.state)  # a checkpoint within a cycle, on this level: as it is
+            print(f"initial flow {start}: the checkpoint of step {rec.steps} as it is")
+        else:
+            _, state, how = initial_flow(start, case, level, setup)
+            s.load_state(state)
+            print(f"initial flow {start}: {how or 'the checkpoint as it is'}")
     over = dict(kv.split("=", 1) for kv in sets)
     s.settings = dataclasses.replace(s.settings, **{k: setting_value(v) for k, v in over.items()})
     return s
