@@ -127,7 +127,8 @@ def test_settings_are_validated():
                      (dict(mg_coarse=0), "mg_coarse"),
                      (dict(mg_cycle="F"), "mg_cycle"),
                      (dict(mg_prolong="cubic"), "mg_prolong"),
-                     (dict(mg_damping=0.0), "mg_damping")):
+                     (dict(mg_damping=0.0), "mg_damping"),
+                     (dict(mg_cycles=-1), "mg_cycles")):
         with pytest.raises(ValueError, match=msg):
             SolverSettings(**bad)
     assert SolverSettings().multigrid_levels == 0
@@ -173,6 +174,43 @@ def test_fas_converges_a_smoke_step_like_lusgs_in_fewer_cycles(smoke):
         out[name] = (info.n_sub, np.concatenate(s.loads()))
     np.testing.assert_allclose(out["fas"][1], out["lusgs"][1], rtol=0, atol=1e-6)
     assert out["fas"][0] < out["lusgs"][0], {k: v[0] for k, v in out.items()}
+
+
+def test_mg_cycles_leaves_the_later_sub_iterations_to_fine_sweeps(smoke, monkeypatch):
+    s = smoke.solver
+    out = {}
+    for n in (0, 2):
+        _converged_smoke(smoke, 1e-3)
+        state = s.state()
+        s.settings = SolverSettings(residual_drop=1e-8, max_subiterations=2000,
+                                    multigrid_levels=3, mg_cycles=n)
+        s.load_state(state)
+        calls = {"cycles": 0, "fine sweeps": 0}
+        cycle, sweep = Multigrid.cycle, FlowSolver._sweep
+
+        def counted_cycle(mg, level=0, fresh=True):
+            calls["cycles"] += level == 0
+            return cycle(mg, level, fresh)
+
+        def counted_sweep(solver, *a, **k):
+            calls["fine sweeps"] += solver is s
+            return sweep(solver, *a, **k)
+
+        monkeypatch.setattr(Multigrid, "cycle", counted_cycle)
+        monkeypatch.setattr(FlowSolver, "_sweep", counted_sweep)
+        info = s.step()
+        monkeypatch.undo()
+        assert info.converged, (n, info)
+        st = s.settings
+        if n == 0:  # every sub-iteration a cycle of mg_pre + mg_post fine sweeps
+            assert calls == {"cycles": info.n_sub,
+                             "fine sweeps": info.n_sub * (st.mg_pre + st.mg_post)}
+        else:  # n cycles, then one fine sweep per sub-iteration
+            assert info.n_sub > n
+            assert calls == {"cycles": n,
+                             "fine sweeps": n * (st.mg_pre + st.mg_post) + info.n_sub - n}
+        out[n] = np.concatenate(s.loads())
+    np.testing.assert_allclose(out[2], out[0], rtol=0, atol=1e-6)
 
 
 def test_coarse_levels_follow_a_changed_motion(tiny, hoverfly_case):

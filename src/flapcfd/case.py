@@ -50,6 +50,7 @@ SIGNATURE_DEFAULTS = {
     ("cfd", "mg_cycle"): "V",
     ("cfd", "mg_prolong"): "trilinear",
     ("cfd", "mg_damping"): 1.0,
+    ("cfd", "mg_cycles"): 0,
     ("cfd", "sheet_lines"): False,
     ("cfd", "sheet_rows"): 1,
     ("cfd", "relaxation"): "lusgs",
@@ -285,6 +286,11 @@ CASE_SCHEMA: dict[str, Table] = {
             ),
             "mg_damping": F("float", "multigrid: factor on the prolonged correction",
                             default=1.0, lo=0, hi=2, lo_open=True),
+            "mg_cycles": F(
+                "int", "multigrid: 0: every sub-iteration a FAS cycle; n >= 1: the first n "
+                "of a step, the later ones single sweeps on the fine grid (docs/solver.md)",
+                default=0, lo=0, hi=1000,
+            ),
             "sheet_lines": F(
                 "bool", "after every sweep, one line Gauss-Seidel pass along j on the cut "
                 "cells beyond root and tip (the stiffest cells of the grid; docs/solver.md)",

@@ -263,6 +263,15 @@ class SolverSettings:
         centres in index coordinates, periodic in j).
     mg_damping : float
         With multigrid: factor in (0, 2] on the prolonged correction.
+    mg_cycles : int
+        With multigrid: 0 (the default): every sub-iteration of a step is
+        a FAS cycle; n ≥ 1: the first n are, the later ones are single
+        sweeps of ``relaxation`` on the fine grid (each a residual and a
+        sweep, the test checked after each).  Once a step's first cycles
+        have removed the smooth error, the coarse correction hardly moves
+        the residual; a fine sweep then does what a cycle's four sweeps
+        do, for less (docs/solver.md, "Fine sweeps after the first
+        cycles").
     drop_reference_steps : int
         0 (the default): every relative test (residual, ∇·u, span
         residual) measures the drop from the step's own first value.  N > 0:
@@ -305,6 +314,7 @@ class SolverSettings:
     mg_cycle: str = "V"
     mg_prolong: str = "trilinear"
     mg_damping: float = 1.0
+    mg_cycles: int = 0
     drop_reference_steps: int = 0
 
     def __post_init__(self) -> None:
@@ -371,6 +381,8 @@ class SolverSettings:
                              f"{self.mg_prolong!r}")
         if not 0 < self.mg_damping <= 2:
             raise ValueError(f"mg_damping must lie in (0, 2], got {self.mg_damping}")
+        if self.mg_cycles < 0:
+            raise ValueError(f"mg_cycles must be >= 0, got {self.mg_cycles}")
         if self.drop_reference_steps < 0:
             raise ValueError(f"drop_reference_steps must be >= 0, got "
                              f"{self.drop_reference_steps}")
@@ -396,7 +408,7 @@ class SolverSettings:
 CASE_KEYS = ("beta", "max_subiterations", "residual_drop", "convergence", "divergence_drop",
              "divergence_region", "divergence_distance", "loads_tolerance", "loads_window",
              "multigrid_levels", "mg_pre", "mg_post", "mg_coarse", "mg_cycle", "mg_prolong",
-             "mg_damping", "sheet_lines", "sheet_rows", "drop_reference_steps", "relaxation",
+             "mg_damping", "mg_cycles", "sheet_lines", "sheet_rows", "drop_reference_steps", "relaxation",
              "line_refactor")
 
 
@@ -1281,7 +1293,7 @@ class FlowSolver:
                 if st.relaxation == "gmres":
                     n_sub += self._newton_krylov_update(st.max_subiterations - n_sub)
                     continue
-                if mg is not None:
+                if mg is not None and (st.mg_cycles == 0 or m < st.mg_cycles):
                     mg.cycle()
                     n_sub += 1
                     continue
