@@ -211,6 +211,16 @@ def test_mg_cycles_leaves_the_later_sub_iterations_to_fine_sweeps(smoke, monkeyp
                              "fine sweeps": n * (st.mg_pre + st.mg_post) + info.n_sub - n}
         out[n] = np.concatenate(s.loads())
     np.testing.assert_allclose(out[2], out[0], rtol=0, atol=1e-6)
+    # from rest (the first REST_STEPS steps) every sub-iteration is a cycle
+    s.load_state({"q": np.zeros(s._qn.shape), "q_prev": np.zeros(s._qn.shape), "t": 0.0,
+                  "step": 0})
+    s.settings = SolverSettings(residual_drop=1e-3, max_subiterations=200, multigrid_levels=3,
+                                mg_cycles=1)
+    n_cycles = []
+    monkeypatch.setattr(Multigrid, "cycle", lambda mg, level=0, fresh=True: (
+        n_cycles.append(level), cycle(mg, level, fresh))[1])
+    info = s.step()
+    assert info.converged and n_cycles.count(0) == info.n_sub > 1, info
 
 
 def test_coarse_levels_follow_a_changed_motion(tiny, hoverfly_case):

@@ -267,11 +267,14 @@ class SolverSettings:
         With multigrid: 0 (the default): every sub-iteration of a step is
         a FAS cycle; n ≥ 1: the first n are, the later ones are single
         sweeps of ``relaxation`` on the fine grid (each a residual and a
-        sweep, the test checked after each).  Once a step's first cycles
-        have removed the smooth error, the coarse correction hardly moves
-        the residual; a fine sweep then does what a cycle's four sweeps
-        do, for less (docs/solver.md, "Fine sweeps after the first
-        cycles").
+        sweep, the test checked after each); in the first
+        :data:`REST_STEPS` steps from rest every sub-iteration is a cycle
+        (there the fine sweeps alone converge slowly: 122 sub-iterations
+        for the first paper step against 9 cycles).  After a periodic
+        step's first cycles the coarse correction hardly moves the
+        residual, and on smoke, coarse and medium fine sweeps then reach
+        the test for 9–22 % less time a step; on paper as fast as cycles
+        (docs/solver.md, "Fine sweeps after the first cycles").
     drop_reference_steps : int
         0 (the default): every relative test (residual, ∇·u, span
         residual) measures the drop from the step's own first value.  N > 0:
@@ -1293,7 +1296,7 @@ class FlowSolver:
                 if st.relaxation == "gmres":
                     n_sub += self._newton_krylov_update(st.max_subiterations - n_sub)
                     continue
-                if mg is not None and (st.mg_cycles == 0 or m < st.mg_cycles):
+                if mg is not None and (st.mg_cycles == 0 or m < st.mg_cycles or from_rest):
                     mg.cycle()
                     n_sub += 1
                     continue
