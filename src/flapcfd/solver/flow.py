@@ -411,8 +411,8 @@ class SolverSettings:
 CASE_KEYS = ("beta", "max_subiterations", "residual_drop", "convergence", "divergence_drop",
              "divergence_region", "divergence_distance", "loads_tolerance", "loads_window",
              "multigrid_levels", "mg_pre", "mg_post", "mg_coarse", "mg_cycle", "mg_prolong",
-             "mg_damping", "mg_cycles", "sheet_lines", "sheet_rows", "drop_reference_steps", "relaxation",
-             "line_refactor")
+             "mg_damping", "mg_cycles", "sheet_lines", "sheet_rows", "drop_reference_steps",
+             "relaxation", "line_refactor")
 
 
 def _loads_within(loads: Array, before: Array, tol: float) -> bool:
