@@ -178,28 +178,30 @@ def test_fas_converges_a_smoke_step_like_lusgs_in_fewer_cycles(smoke):
 
 def test_mg_cycles_leaves_the_later_sub_iterations_to_fine_sweeps(smoke, monkeypatch):
     s = smoke.solver
+    calls = {"cycles": 0, "fine sweeps": 0}
+    cycle, sweep = Multigrid.cycle, FlowSolver._sweep
+
+    def counted_cycle(mg, level=0, fresh=True):
+        calls["cycles"] += level == 0
+        return cycle(mg, level, fresh)
+
+    def counted_sweep(solver, *a, **k):
+        calls["fine sweeps"] += solver is s
+        return sweep(solver, *a, **k)
+
+    def counted_step(state, **settings):
+        s.settings = SolverSettings(multigrid_levels=3, **settings)
+        s.load_state(state)
+        calls.update({"cycles": 0, "fine sweeps": 0})
+        with monkeypatch.context() as m:
+            m.setattr(Multigrid, "cycle", counted_cycle)
+            m.setattr(FlowSolver, "_sweep", counted_sweep)
+            return s.step()
+
     out = {}
     for n in (0, 2):
         _converged_smoke(smoke, 1e-3)
-        state = s.state()
-        s.settings = SolverSettings(residual_drop=1e-8, max_subiterations=2000,
-                                    multigrid_levels=3, mg_cycles=n)
-        s.load_state(state)
-        calls = {"cycles": 0, "fine sweeps": 0}
-        cycle, sweep = Multigrid.cycle, FlowSolver._sweep
-
-        def counted_cycle(mg, level=0, fresh=True):
-            calls["cycles"] += level == 0
-            return cycle(mg, level, fresh)
-
-        def counted_sweep(solver, *a, **k):
-            calls["fine sweeps"] += solver is s
-            return sweep(solver, *a, **k)
-
-        monkeypatch.setattr(Multigrid, "cycle", counted_cycle)
-        monkeypatch.setattr(FlowSolver, "_sweep", counted_sweep)
-        info = s.step()
-        monkeypatch.undo()
+        info = counted_step(s.state(), residual_drop=1e-8, max_subiterations=2000, mg_cycles=n)
         assert info.converged, (n, info)
         st = s.settings
         if n == 0:  # every sub-iteration a cycle of mg_pre + mg_post fine sweeps
@@ -212,15 +214,9 @@ def test_mg_cycles_leaves_the_later_sub_iterations_to_fine_sweeps(smoke, monkeyp
         out[n] = np.concatenate(s.loads())
     np.testing.assert_allclose(out[2], out[0], rtol=0, atol=1e-6)
     # from rest (the first REST_STEPS steps) every sub-iteration is a cycle
-    s.load_state({"q": np.zeros(s._qn.shape), "q_prev": np.zeros(s._qn.shape), "t": 0.0,
-                  "step": 0})
-    s.settings = SolverSettings(residual_drop=1e-3, max_subiterations=200, multigrid_levels=3,
-                                mg_cycles=1)
-    n_cycles = []
-    monkeypatch.setattr(Multigrid, "cycle", lambda mg, level=0, fresh=True: (
-        n_cycles.append(level), cycle(mg, level, fresh))[1])
-    info = s.step()
-    assert info.converged and n_cycles.count(0) == info.n_sub > 1, info
+    rest = {"q": np.zeros(s._qn.shape), "q_prev": np.zeros(s._qn.shape), "t": 0.0, "step": 0}
+    info = counted_step(rest, residual_drop=1e-3, max_subiterations=200, mg_cycles=1)
+    assert info.converged and calls["cycles"] == info.n_sub > 1, info
 
 
 def test_coarse_levels_follow_a_changed_motion(tiny, hoverfly_case):
