@@ -12,7 +12,7 @@ pytestmark = pytest.mark.verification
 
 
 def _jacobian(q, S, W, beta):
-    p, u = q[0], q[1:]
+    u = q[1:]
     U = u @ S
     A = np.zeros((4, 4))
     A[0, 1:] = beta * S
@@ -200,9 +200,10 @@ def _flux_residual(q, xcg, m, W, beta=10.0, nu=0.01):
     res = np.zeros((ni, nj, nk, 4))
     lam = [np.zeros(a.shape[:-1]) for a in (m.Si, m.Sj, m.Sk)]
     per = lambda a, b: np.full((a, b), kn.PERIODIC, dtype=np.int8)  # noqa: E731
-    kn.add_jk_fluxes(q, grad, xcg, m.Sj, W[1], m.Sk, W[2], res, lam[1], lam[2], beta, nu, 1.0,
+    om = np.ones(nk)
+    kn.add_jk_fluxes(q, grad, xcg, m.Sj, W[1], m.Sk, W[2], res, lam[1], lam[2], beta, nu, om,
                      1.0, per(ni, nk), per(ni, nk), per(ni, nj), per(ni, nj))
-    kn.add_i_fluxes(q, grad, xcg, m.Si, W[0], res, lam[0], beta, nu, 1.0, 1.0, per(nj, nk),
+    kn.add_i_fluxes(q, grad, xcg, m.Si, W[0], res, lam[0], beta, nu, om, 1.0, per(nj, nk),
                     per(nj, nk))
     return res
 

@@ -231,3 +231,56 @@ def test_coarse_levels_follow_a_changed_motion(tiny, hoverfly_case):
     mg.start_step(0.3)
     assert c.motion is other and c._frame_time == 0.3
     np.testing.assert_allclose(c._V, V)
+
+
+def test_omega_span_lowers_the_span_coefficients_only_and_keeps_the_solution(smoke):
+    """omega_span sets ω in the face coefficients of the span sections (the
+    k faces between a span section and one beyond keep ``omega``) and
+    nothing else: λ_f = ½ω·max|λ| + ν·c is affine in ω, so its span values
+    follow from those at ω = 1 and 2.  A step converged deep gives the same
+    loads, in fewer sub-iterations."""
+    s = _converged_smoke(smoke, 1e-3)
+    state = s.state()
+    span = (s._sides[0].codes == kn.WALL).any(axis=0)
+    assert span.any() and not span.all()
+    smoother = dict(relaxation="iline", sheet_lines=True, sheet_rows=3, multigrid_levels=3,
+                    mg_pre=2, mg_post=2)
+
+    def lams(**settings):
+        s.settings = SolverSettings(**smoother, **settings)
+        s.load_state(state)
+        s._set_frame(s.t)
+        s.residual()
+        return [a.copy() for a in s._lam]
+
+    one, two, low = lams(), lams(omega=2.0), lams(omega_span=0.8)
+    for d in range(3):
+        want = one[d] + (0.8 - 1.0) * (two[d] - one[d])
+        sel = np.zeros(one[d].shape, dtype=bool)
+        if d < 2:
+            sel[..., span] = True
+        else:  # face f lies between sections f - 1 and f
+            sel[..., 1:-1] = span[1:] & span[:-1]
+        np.testing.assert_allclose(low[d][sel], want[sel], rtol=1e-12)
+        np.testing.assert_array_equal(low[d][~sel], one[d][~sel])
+        assert (low[d][sel] < one[d][sel]).all()
+
+    out = {}
+    for om in (0.0, 0.8):
+        s.settings = SolverSettings(**smoother, omega_span=om, residual_drop=1e-8,
+                                    max_subiterations=2000)
+        s.load_state(state)
+        info = s.step()
+        assert info.converged, (om, info)
+        out[om] = (info.n_sub, np.concatenate(s.loads()))
+    np.testing.assert_allclose(out[0.8][1], out[0.0][1], rtol=0, atol=1e-6)
+    assert out[0.8][0] < out[0.0][0], (out[0.8][0], out[0.0][0])
+
+
+@pytest.mark.parametrize("settings, match", [
+    (dict(omega_span=0.8), "omega_span needs relaxation = 'iline'"),
+    (dict(omega_span=-0.5, relaxation="iline"), "omega_span must be >= 0"),
+])
+def test_omega_span_is_refused_where_it_does_not_apply(settings, match):
+    with pytest.raises(ValueError, match=match):
+        SolverSettings(**settings)

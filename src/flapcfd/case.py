@@ -55,6 +55,7 @@ SIGNATURE_DEFAULTS = {
     ("cfd", "sheet_rows"): 1,
     ("cfd", "relaxation"): "lusgs",
     ("cfd", "line_refactor"): 0,
+    ("cfd", "omega_span"): 0.0,
     ("cfd", "drop_reference_steps"): 0,
     ("cfd", "divergence_distance"): 2.0,
 }
@@ -290,6 +291,11 @@ CASE_SCHEMA: dict[str, Table] = {
                 "int", "multigrid: 0: every sub-iteration a FAS cycle; n >= 1: the first n "
                 "of a step, the later ones single sweeps on the fine grid (docs/solver.md)",
                 default=0, lo=0, hi=1000,
+            ),
+            "omega_span": F(
+                "float", "with relaxation 'iline': the factor omega on the spectral radius in "
+                "the sweeps' coefficients in the span sections (0: 1 as elsewhere; below 1: "
+                "fewer sweeps a step, docs/solver.md)", default=0.0, lo=0, hi=2,
             ),
             "sheet_lines": F(
                 "bool", "after every sweep, one line Gauss-Seidel pass along j on the cut "

@@ -237,13 +237,15 @@ def _flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega, mus
 
 
 @kernel(parallel=True)
-def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, nu, omega, muscl,
+def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, nu, omega_k, muscl,
                   cj0, cj1, ck0, ck1):
     """Set ``res`` to the j- and k-face fluxes (prange over i-slabs: each
     thread owns the cells of its slab) and store the faces' LU-SGS
-    coefficients in ``lam_j``, ``lam_k``.  ``cj0``, ``cj1``, ``ck0``,
-    ``ck1``: kind codes of the boundary faces (jmin, jmax, kmin, kmax),
-    whose WALL faces take :func:`wall_flux`."""
+    coefficients in ``lam_j``, ``lam_k``.  ``omega_k`` (nk,): the ω of the
+    coefficients per k section (a k face takes the larger of its two
+    cells').  ``cj0``, ``cj1``, ``ck0``, ``ck1``: kind codes of the
+    boundary faces (jmin, jmax, kmin, kmax), whose WALL faces take
+    :func:`wall_flux`."""
     ni, nj, nk = res.shape[0], res.shape[1], res.shape[2]
     for i in prange(ni):
         I = i + PAD
@@ -257,7 +259,7 @@ def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, nu, ome
                 F0, F1, F2, F3, lm = _flux(
                     q, grad, xcg, I, f + PAD, k + PAD, 0, 1, 0,
                     Sj[i, f, k, 0], Sj[i, f, k, 1], Sj[i, f, k, 2], Wj[i, f, k],
-                    beta, nu, omega, muscl, wall,
+                    beta, nu, omega_k[k], muscl, wall,
                 )
                 lam_j[i, f, k] = lm
                 if f > 0:
@@ -273,10 +275,13 @@ def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, nu, ome
         for j in range(nj):
             for f in range(nk + 1):
                 wall = (f == 0 and ck0[i, j] == WALL) or (f == nk and ck1[i, j] == WALL)
+                om = omega_k[min(f, nk - 1)]
+                if f > 0:
+                    om = max(om, omega_k[f - 1])
                 F0, F1, F2, F3, lm = _flux(
                     q, grad, xcg, I, j + PAD, f + PAD, 0, 0, 1,
                     Sk[i, j, f, 0], Sk[i, j, f, 1], Sk[i, j, f, 2], Wk[i, j, f],
-                    beta, nu, omega, muscl, wall,
+                    beta, nu, om, muscl, wall,
                 )
                 lam_k[i, j, f] = lm
                 if f > 0:
@@ -292,10 +297,10 @@ def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, nu, ome
 
 
 @kernel(parallel=True)
-def add_i_fluxes(q, grad, xcg, Si, Wi, res, lam_i, beta, nu, omega, muscl, ci0, ci1):
+def add_i_fluxes(q, grad, xcg, Si, Wi, res, lam_i, beta, nu, omega_k, muscl, ci0, ci1):
     """Add the i-face fluxes to ``res`` (prange over j-slabs) and store the
-    faces' LU-SGS coefficients in ``lam_i``; ``ci0``, ``ci1`` as in
-    :func:`add_jk_fluxes` for imin, imax."""
+    faces' LU-SGS coefficients in ``lam_i``; ``omega_k``, ``ci0``, ``ci1``
+    as in :func:`add_jk_fluxes` (for imin, imax)."""
     ni, nj, nk = res.shape[0], res.shape[1], res.shape[2]
     for j in prange(nj):
         J = j + PAD
@@ -305,7 +310,7 @@ def add_i_fluxes(q, grad, xcg, Si, Wi, res, lam_i, beta, nu, omega, muscl, ci0, 
                 F0, F1, F2, F3, lm = _flux(
                     q, grad, xcg, f + PAD, J, k + PAD, 1, 0, 0,
                     Si[f, j, k, 0], Si[f, j, k, 1], Si[f, j, k, 2], Wi[f, j, k],
-                    beta, nu, omega, muscl, wall,
+                    beta, nu, omega_k[k], muscl, wall,
                 )
                 lam_i[f, j, k] = lm
                 if f > 0:

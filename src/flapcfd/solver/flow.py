@@ -172,6 +172,16 @@ class SolverSettings:
         (λ_f the faces' spectral radii with the viscous part).
     omega : float
         Factor ω ≥ 1 on the inviscid spectral radius in the LU-SGS splitting.
+    omega_span : float
+        With ``"iline"``: 0 (the default): ``omega`` everywhere; > 0: the
+        ω of the span sections (the k sections with wall faces on the imin
+        side; a k face between such a section and one beyond takes the
+        larger ω).  Below 1 the sweeps' dissipation ½ω·max|λ| comes closer
+        to the flux's Roe matrix (whose tangential eigenvalue U − W is far
+        below the acoustic max|λ| near the wall), and a step converges in
+        fewer sweeps; the sections beyond root and tip diverged there with
+        ω = 0.7 on coarse, so they keep ``omega`` (docs/solver.md, "ω below
+        one on the span").  The converged solution does not depend on it.
     muscl : bool
         Third-order MUSCL κ = 1/3 reconstruction (else first order).
     wall_viscous_pressure : bool
@@ -297,6 +307,7 @@ class SolverSettings:
     loads_window: int = 3
     cfl: float = 1e3
     omega: float = 1.0
+    omega_span: float = 0.0
     muscl: bool = True
     wall_viscous_pressure: bool = True
     implicit_wall: bool = True
@@ -352,6 +363,11 @@ class SolverSettings:
             raise ValueError(f"cfl must be positive, got {self.cfl}")
         if not self.omega >= 1:
             raise ValueError(f"omega must be >= 1 for a stable LU-SGS, got {self.omega}")
+        if not self.omega_span >= 0:
+            raise ValueError(f"omega_span must be >= 0 (0: omega), got {self.omega_span}")
+        if self.omega_span and self.relaxation != "iline":
+            raise ValueError(f"omega_span needs relaxation = 'iline' (the point sweeps need "
+                             f"omega >= 1), got relaxation = {self.relaxation!r}")
         if self.sweep not in SWEEPS:
             raise ValueError(f"sweep must be one of {sorted(SWEEPS)}, got {self.sweep!r}")
         if self.relaxation not in RELAXATIONS:
@@ -412,7 +428,7 @@ CASE_KEYS = ("beta", "max_subiterations", "residual_drop", "convergence", "diver
              "divergence_region", "divergence_distance", "loads_tolerance", "loads_window",
              "multigrid_levels", "mg_pre", "mg_post", "mg_coarse", "mg_cycle", "mg_prolong",
              "mg_damping", "mg_cycles", "sheet_lines", "sheet_rows", "drop_reference_steps",
-             "relaxation", "line_refactor")
+             "relaxation", "line_refactor", "omega_span")
 
 
 def _loads_within(loads: Array, before: Array, tol: float) -> bool:
@@ -586,6 +602,8 @@ class FlowSolver:
         self._has_src = source is not None
         #: the FAS levels (flapcfd.solver.multigrid) per multigrid_levels, made on first use
         self._mg: dict[int, Multigrid] = {}
+        self._omega_key: tuple[float, float] | None = None  # of _omega_k
+        self._omega_k = np.ones(nk)
         self._div_partial = np.zeros(ni)
         self._sq_partial = np.zeros(ni)
         self._divsq_partial = np.zeros(ni)
@@ -972,6 +990,20 @@ class FlowSolver:
                                  s.nrm, s.xf, self._V, self._Om, self._dV, self._dOm, self.nu,
                                  int(st.wall_viscous_pressure))
 
+    def _omega_sections(self) -> Array:
+        """The ω of the sweeps' face coefficients per k section (nk,):
+        ``omega_span`` in the span sections (wall faces on the imin side)
+        where it is set, ``omega`` elsewhere."""
+        st = self.settings
+        key = (st.omega, st.omega_span)
+        if self._omega_key != key:
+            om = np.full(self.shape[2], float(st.omega))
+            side = self._sides[0]
+            if st.omega_span and side.has_wall:
+                om[(side.codes == kn.WALL).any(axis=0)] = st.omega_span
+            self._omega_k, self._omega_key = om, key
+        return self._omega_k
+
     def residual(self) -> tuple[float, float]:
         """Evaluate R* of the current iterate into the work array; returns
         (L2 norm of the residual per unit volume, max|∇·u|, L2 norm of ∇·u).
@@ -982,9 +1014,10 @@ class FlowSolver:
         (Si, Sj, Sk), (Wi, Wj, Wk), (li, lj, lk) = self._S, self._W, self._lam
         muscl = 1.0 if st.muscl else 0.0
         c = [s.codes for s in self._sides]
+        om = self._omega_sections()
         kn.add_jk_fluxes(q, g, xcg, Sj, Wj, Sk, Wk, self._res, lj, lk, st.beta, self.nu,
-                         st.omega, muscl, c[2], c[3], c[4], c[5])
-        kn.add_i_fluxes(q, g, xcg, Si, Wi, self._res, li, st.beta, self.nu, st.omega, muscl,
+                         om, muscl, c[2], c[3], c[4], c[5])
+        kn.add_i_fluxes(q, g, xcg, Si, Wi, self._res, li, st.beta, self.nu, om, muscl,
                         c[0], c[1])
         rdt = 0.0 if self.steady else 1.0 / self.dt
         key = self._test_weight_key()
