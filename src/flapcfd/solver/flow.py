@@ -179,9 +179,10 @@ class SolverSettings:
         larger ω).  Below 1 the sweeps' dissipation ½ω·max|λ| comes closer
         to the flux's Roe matrix (whose tangential eigenvalue U − W is far
         below the acoustic max|λ| near the wall), and a step converges in
-        fewer sweeps; the sections beyond root and tip diverged there with
-        ω = 0.7 on coarse, so they keep ``omega`` (docs/solver.md, "ω below
-        one on the span").  The converged solution does not depend on it.
+        fewer sweeps.  ω = 0.7 everywhere diverged on coarse, in the
+        sections beyond root and tip, so those keep ``omega``
+        (docs/solver.md, "ω below one on the span").  The converged
+        solution does not depend on it.
     muscl : bool
         Third-order MUSCL κ = 1/3 reconstruction (else first order).
     wall_viscous_pressure : bool
@@ -602,8 +603,6 @@ class FlowSolver:
         self._has_src = source is not None
         #: the FAS levels (flapcfd.solver.multigrid) per multigrid_levels, made on first use
         self._mg: dict[int, Multigrid] = {}
-        self._omega_key: tuple[float, float] | None = None  # of _omega_k
-        self._omega_k = np.ones(nk)
         self._div_partial = np.zeros(ni)
         self._sq_partial = np.zeros(ni)
         self._divsq_partial = np.zeros(ni)
@@ -612,6 +611,8 @@ class FlowSolver:
         self._dV = np.zeros(3)
         self._dOm = np.zeros(3)
         self._sides = self._build_sides(boundaries or OH_BOUNDARIES, k_wall)
+        #: the span sections (nk,): the k sections with wall faces on the imin side
+        self._span_k = (self._sides[0].codes == kn.WALL).any(axis=0)
         self._xcg = self._ghost_centroids(nodes)
         self._build_wall_blocks()
         self._j_periodic = int(bool((self._sides[2].codes == kn.PERIODIC).all()))
@@ -804,9 +805,8 @@ class FlowSolver:
         cells k_wall[0] <= k < k_wall[1] of the O-H grid), 0 in the cut
         sections beyond them; all ones without such a side."""
         w = np.zeros(self.shape)
-        side = self._sides[0]
-        if side.has_wall:
-            w[:, :, (side.codes == kn.WALL).any(axis=0)] = 1.0
+        if self._sides[0].has_wall:
+            w[:, :, self._span_k] = 1.0
         else:
             w[...] = 1.0
         return w
@@ -995,14 +995,10 @@ class FlowSolver:
         ``omega_span`` in the span sections (wall faces on the imin side)
         where it is set, ``omega`` elsewhere."""
         st = self.settings
-        key = (st.omega, st.omega_span)
-        if self._omega_key != key:
-            om = np.full(self.shape[2], float(st.omega))
-            side = self._sides[0]
-            if st.omega_span and side.has_wall:
-                om[(side.codes == kn.WALL).any(axis=0)] = st.omega_span
-            self._omega_k, self._omega_key = om, key
-        return self._omega_k
+        om = np.full(self.shape[2], float(st.omega))
+        if st.omega_span:
+            om[self._span_k] = st.omega_span
+        return om
 
     def residual(self) -> tuple[float, float]:
         """Evaluate R* of the current iterate into the work array; returns
