@@ -195,16 +195,16 @@ def _periodic_pad(a, shift=None):
 def _flux_residual(q, xcg, m, W, beta=10.0, nu=0.01):
     ni, nj, nk = m.vol.shape
     grad = np.zeros(q.shape[:3] + (9,))
-    kn.cell_gradients(q, m.Si, m.Sj, m.Sk, m.vol, grad)
+    kn.cell_gradients(q, m.Si, m.Sj, m.Sk, m.vol, grad, ni)
     grad[...] = _periodic_pad(grad[kn.PAD:-kn.PAD, kn.PAD:-kn.PAD, kn.PAD:-kn.PAD])
     res = np.zeros((ni, nj, nk, 4))
     lam = [np.zeros(a.shape[:-1]) for a in (m.Si, m.Sj, m.Sk)]
     per = lambda a, b: np.full((a, b), kn.PERIODIC, dtype=np.int8)  # noqa: E731
     om = np.ones(nk)
     kn.add_jk_fluxes(q, grad, xcg, m.Sj, W[1], m.Sk, W[2], res, lam[1], lam[2], beta, nu, om,
-                     1.0, per(ni, nk), per(ni, nk), per(ni, nj), per(ni, nj))
+                     1.0, per(ni, nk), per(ni, nk), per(ni, nj), per(ni, nj), ni)
     kn.add_i_fluxes(q, grad, xcg, m.Si, W[0], res, lam[0], beta, nu, om, 1.0, per(nj, nk),
-                    per(nj, nk))
+                    per(nj, nk), ni)
     return res
 
 

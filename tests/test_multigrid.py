@@ -12,7 +12,7 @@ import pytest
 
 from flapcfd import kernels as kn
 from flapcfd.mesh.metrics import closure_errors
-from flapcfd.solver.flow import FlowSolver, SolverSettings
+from flapcfd.solver.flow import SWEEP_MARGIN, FlowSolver, SolverSettings
 from flapcfd.solver.multigrid import (
     Multigrid, agglomerate_metrics, coarse_indices, level_indices, prolongation_table,
 )
@@ -284,3 +284,131 @@ def test_omega_span_lowers_the_span_coefficients_only_and_keeps_the_solution(smo
 def test_omega_span_is_refused_where_it_does_not_apply(settings, match):
     with pytest.raises(ValueError, match=match):
         SolverSettings(**settings)
+
+
+#: the smoother and cycle of cases/hoverfly-converged.toml, with the sweeps
+#: after one cycle and a near region that leaves rows out on smoke
+_LOCAL = dict(relaxation="iline", sheet_lines=True, sheet_rows=3, multigrid_levels=3, mg_pre=2,
+              mg_post=2, mg_cycles=1, divergence_region="near", divergence_distance=0.3)
+
+
+def _region_arrays(s):
+    return [a.copy() for a in (s._res, s._diag, *s._lam, s._grad, s._sq_partial,
+                               s._div_partial, s._divsq_partial, s._wsq_partial,
+                               s._wdivsq_partial)]
+
+
+def test_sweep_region_near_evaluates_the_rows_it_changed_exactly(smoke):
+    """After an update of the rows < n only, the residual on the rows
+    < n + 2 leaves every array as the whole residual makes it, bit for bit:
+    R*, the diagonal, the face coefficients, the gradients and the slab sums
+    of every norm (the stencil reaches two cells)."""
+    s = _converged_smoke(smoke, 1e-3)
+    s.settings = SolverSettings(**_LOCAL)
+    s._set_frame(s.t)
+    s.residual()
+    n = s.shape[0] // 2
+    rng = np.random.default_rng(7)
+    s._q[P:P + n, P:-P, P:-P] += 1e-3 * rng.standard_normal((n, *s.shape[1:], 4))
+    part = s.residual(n + 2)
+    got = _region_arrays(s)
+    whole = s.residual()
+    assert part == whole
+    for a, b in zip(got, _region_arrays(s)):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_sweep_region_near_sweeps_the_near_rows_and_reaches_the_same_step(smoke, monkeypatch):
+    """With ``sweep_region = "near"`` the fine sweeps after the cycles
+    update the rows of the near cells (and SWEEP_MARGIN more) only; a step
+    whose near ∇·u decides (residual 10⁻³, ∇·u 10⁻⁵, as on the paper grid)
+    ends as close to the loads of a deep step as with the whole-grid sweeps,
+    and one converged to 10⁻⁹,
+    below what the rows left alone hold, turns its sweeps global and gives
+    the same loads to 10⁻⁶."""
+    s = _converged_smoke(smoke, 1e-3)
+    state = s.state()
+    sweep = FlowSolver._sweep
+    rows_seen = []
+
+    def recorded(solver, *a, **k):
+        if solver is s and "rows" in k:
+            rows_seen.append(k["rows"])
+        return sweep(solver, *a, **k)
+
+    out = {}
+    for drop, ddrop in ((1e-3, 1e-5), (1e-9, 0.0)):
+        for region in ("all", "near"):
+            s.settings = SolverSettings(**_LOCAL, sweep_region=region, residual_drop=drop,
+                                        divergence_drop=ddrop, max_subiterations=3000)
+            s.load_state(state)
+            rows_seen.clear()
+            with monkeypatch.context() as m:
+                m.setattr(FlowSolver, "_sweep", recorded)
+                info = s.step()
+            assert info.converged, (drop, region, info)
+            out[drop, region] = (np.concatenate(s.loads()), list(rows_seen))
+    key = s._region_key()
+    rows = int(np.nonzero(s._weight(key)[0].any(axis=(1, 2)))[0].max()) + 1 + SWEEP_MARGIN
+    assert rows + 2 < s.shape[0]
+    assert set(out[1e-3, "all"][1]) == set(out[1e-9, "all"][1]) == {0}
+    seen = out[1e-3, "near"][1]
+    assert seen[-1] == rows and set(seen) <= {0, rows}, seen
+    # its loads as close to those of the step converged deep as the
+    # whole-grid sweeps' (20 % further on this grid)
+    deep = out[1e-9, "all"][0]
+    err = {r: np.linalg.norm(out[1e-3, r][0] - deep) for r in ("all", "near")}
+    assert err["near"] <= 1.5 * err["all"], err
+    # the rows left alone hold more than the 10⁻⁹ target: no sweep leaves them
+    assert set(out[1e-9, "near"][1]) == {0}
+    np.testing.assert_allclose(out[1e-9, "near"][0], out[1e-9, "all"][0], rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("settings, match", [
+    (dict(sweep_region="far"), "sweep_region must be one of"),
+    (dict(_LOCAL, sweep_region="near", relaxation="lusgs"), "needs relaxation = 'iline'"),
+    (dict(_LOCAL, sweep_region="near", divergence_region="span"),
+     "needs divergence_region = 'near'"),
+    (dict(_LOCAL, sweep_region="near", convergence="span"), "needs convergence = 'global'"),
+    (dict(_LOCAL, sweep_region="near", mg_cycles=0), "mg_cycles >= 1"),
+])
+def test_sweep_region_is_refused_where_it_does_not_apply(settings, match):
+    with pytest.raises(ValueError, match=match):
+        SolverSettings(**settings)
+
+
+def test_a_step_diverging_with_omega_below_one_is_redone_with_omega_one(smoke):
+    """ω = 0.5 everywhere diverges on the smoke grid: the step is stopped
+    when its residual rises DIVERGED_ABOVE times above its smallest value
+    and done again from its start with ω = 1, exactly as a step with ω = 1
+    (the same sub-iterations, loads and drop reference); ω = 0.8 converges
+    on its own, in fewer sub-iterations."""
+    s = _converged_smoke(smoke, 1e-3)
+    state = s.state()
+    smoother = dict(relaxation="iline", sheet_lines=True, sheet_rows=3, multigrid_levels=3,
+                    mg_pre=2, mg_post=2, residual_drop=1e-6, max_subiterations=300,
+                    drop_reference_steps=4)
+    out = {}
+    for om in (1.0, 0.8, 0.5):
+        s.settings = SolverSettings(**smoother, omega=om)
+        s.load_state(state)
+        s._first_norms = [(1.0, 1.0, 1.0)]
+        info = s.step()
+        assert info.converged, (om, info)
+        out[om] = (info, np.concatenate(s.loads()), s._first_norms)
+    assert not out[1.0][0].redone and not out[0.8][0].redone and out[0.5][0].redone
+    assert out[0.8][0].n_sub < out[1.0][0].n_sub
+    assert dataclasses.replace(out[0.5][0], redone=False) == out[1.0][0]
+    np.testing.assert_array_equal(out[0.5][1], out[1.0][1])
+    assert out[0.5][2] == out[1.0][2] and len(out[1.0][2]) == 2
+    assert s.settings.omega == 0.5  # the settings are left as they were
+
+
+@pytest.mark.parametrize("settings, match", [
+    (dict(omega=0.8), "omega must be >= 1 for the point sweeps"),
+    (dict(omega=0.0, relaxation="iline"), "> 0 with relaxation = 'iline'"),
+])
+def test_omega_below_one_needs_the_lines(settings, match):
+    with pytest.raises(ValueError, match=match):
+        SolverSettings(**settings)
+    assert SolverSettings(omega=0.8, relaxation="iline").omega == 0.8

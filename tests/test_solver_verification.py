@@ -683,20 +683,32 @@ def test_iline_pivots_solve_the_line_systems_exactly(oh_grid, hoverfly_motion):
     faces passed to the sweeps) one i-line pass is the exact solve of every
     line's block-tridiagonal system [L_i, D_i, U_i], L_i = ½A(q_{i−1};
     −S_i, −W_i) − λ_i I, U_i = ½A(q_{i+1}; S_{i+1}, W_{i+1}) − λ_{i+1} I,
-    built here in numpy (the wall block at i = 0 of the wall lines)."""
+    built here in numpy (the wall block at i = 0 of the wall lines).  Cut
+    after row ``rows`` − 1 (``sweep_region = "near"``), the pass solves
+    the lines' first ``rows`` rows with Δq = 0 beyond, from the pivots of
+    the whole lines, and leaves Δq beyond untouched."""
     s = _random_wing_solver(oh_grid, hoverfly_motion, 2)
     beta = s.settings.beta
     kn.wall_block_matrix(s._q, s._diag, *s._lam, *s._S, *s._W, s._slot_cell, s._wf_slot,
                          s._wf_face, s._wf_dn, beta, s.nu, s._dblk)
     ni, nj, nk = s.shape
     minv = _line_pivots(s, s._wslot, s._dblk)
+    for rows in (ni, ni - 3):
+        _check_line_solves(s, minv, rows)
+
+
+def _check_line_solves(s, minv, rows):
+    beta = s.settings.beta
+    ni, nj, nk = s.shape
+    P = kn.PAD
     dq = np.zeros_like(s._dq)
+    dq[P + rows:-P, P:-P, P:-P] = 7.0  # rows beyond the cut: to be left as they are
     Sj, Sk = np.zeros_like(s._S[1]), np.zeros_like(s._S[2])
     Wj, Wk = np.zeros_like(s._W[1]), np.zeros_like(s._W[2])
     lj, lk = np.zeros_like(s._lam[1]), np.zeros_like(s._lam[2])
     kn.iline_sweeps(s._q, s._res, minv, s._sides[0].codes, 0, 0, s._S[0], Sj, Sk, s._W[0], Wj,
-                    Wk, s._lam[0], lj, lk, beta, dq, np.zeros((ni, nj, nk, 4)), 3)
-    P = kn.PAD
+                    Wk, s._lam[0], lj, lk, beta, dq, np.zeros((ni, nj, nk, 4)), 3, rows)
+    assert (dq[P + rows:-P, P:-P, P:-P] == 7.0).all()
     q = s._q[P:-P, P:-P, P:-P]
     Si, Wi, li = s._S[0], s._W[0], s._lam[0]
 
@@ -718,8 +730,9 @@ def test_iline_pivots_solve_the_line_systems_exactly(oh_grid, hoverfly_motion):
             if i < ni - 1:
                 A[4 * i:4 * i + 4, 4 * i + 4:4 * i + 8] = blk(q[i + 1, j, k], Si[i + 1, j, k],
                                                               Wi[i + 1, j, k], li[i + 1, j, k])
-        ref = np.linalg.solve(A, -s._res[:, j, k].ravel())
-        got = dq[P:-P, P:-P, P:-P][:, j, k].ravel()
+        n = 4 * rows
+        ref = np.linalg.solve(A[:n, :n], -s._res[:rows, j, k].ravel())
+        got = dq[P:-P, P:-P, P:-P][:rows, j, k].ravel()
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
     assert checked_wall
 
@@ -744,7 +757,7 @@ def test_iline_sweep_is_the_plane_gauss_seidel_with_jacobi_k_coupling(oh_grid, h
     for chunks in (1, 3):
         dq = np.zeros_like(s._dq)
         kn.iline_sweeps(s._q, s._res, minv, s._sides[0].codes, 0, 0, *s._S, *s._W, *s._lam,
-                        beta, dq, np.zeros((ni, nj, nk, 4)), chunks)
+                        beta, dq, np.zeros((ni, nj, nk, 4)), chunks, ni)
         out.append(dq)
     assert np.array_equal(out[0], out[1])
     # with the cut mirror and the periodic neighbour the chunks still sweep
@@ -753,7 +766,7 @@ def test_iline_sweep_is_the_plane_gauss_seidel_with_jacobi_k_coupling(oh_grid, h
     for chunks in (1, 2, 5):
         dq = np.zeros_like(s._dq)
         kn.iline_sweeps(s._q, s._res, minv, s._sides[0].codes, 1, s._j_periodic, *s._S, *s._W,
-                        *s._lam, beta, dq, np.zeros((ni, nj, nk, 4)), chunks)
+                        *s._lam, beta, dq, np.zeros((ni, nj, nk, 4)), chunks, ni)
         cut.append(dq)
     assert s._j_periodic and (s._sides[0].codes == kn.CUT).any()
     assert not np.array_equal(cut[0], out[0])

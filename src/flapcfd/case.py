@@ -55,7 +55,9 @@ SIGNATURE_DEFAULTS = {
     ("cfd", "sheet_rows"): 1,
     ("cfd", "relaxation"): "lusgs",
     ("cfd", "line_refactor"): 0,
+    ("cfd", "omega"): 1.0,
     ("cfd", "omega_span"): 0.0,
+    ("cfd", "sweep_region"): "all",
     ("cfd", "drop_reference_steps"): 0,
     ("cfd", "divergence_distance"): 2.0,
 }
@@ -292,10 +294,21 @@ CASE_SCHEMA: dict[str, Table] = {
                 "of a step, the later ones single sweeps on the fine grid (docs/solver.md)",
                 default=0, lo=0, hi=1000,
             ),
+            "omega": F(
+                "float", "the factor omega on the spectral radius in the sweeps' face "
+                "coefficients: >= 1 with the point sweeps (LU-SGS); with relaxation 'iline' "
+                "below 1 allowed (fewer sweeps a step; a step that diverges is done again with "
+                "1; docs/solver.md)", default=1.0, lo=0, hi=2, lo_open=True,
+            ),
             "omega_span": F(
-                "float", "with relaxation 'iline': the factor omega on the spectral radius in "
-                "the sweeps' coefficients in the span sections (0: 1 as elsewhere; below 1: "
-                "fewer sweeps a step, docs/solver.md)", default=0.0, lo=0, hi=2,
+                "float", "with relaxation 'iline': the factor omega in the span sections only "
+                "(0: omega as elsewhere; docs/solver.md)", default=0.0, lo=0, hi=2,
+            ),
+            "sweep_region": F(
+                "str", "with mg_cycles: where the fine sweeps after a step's cycles update the "
+                "flow: 'all', or 'near' (the i rows of the divergence_region = 'near' cells, "
+                "the residual re-evaluated there only; needs relaxation 'iline' and the global "
+                "residual test; docs/solver.md)", default="all", choices=("all", "near"),
             ),
             "sheet_lines": F(
                 "bool", "after every sweep, one line Gauss-Seidel pass along j on the cut "

@@ -238,16 +238,17 @@ def _flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega, mus
 
 @kernel(parallel=True)
 def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, nu, omega_k, muscl,
-                  cj0, cj1, ck0, ck1):
+                  cj0, cj1, ck0, ck1, rows):
     """Set ``res`` to the j- and k-face fluxes (prange over i-slabs: each
     thread owns the cells of its slab) and store the faces' LU-SGS
     coefficients in ``lam_j``, ``lam_k``.  ``omega_k`` (nk,): the ω of the
     coefficients per k section (a k face takes the larger of its two
     cells').  ``cj0``, ``cj1``, ``ck0``, ``ck1``: kind codes of the
     boundary faces (jmin, jmax, kmin, kmax), whose WALL faces take
-    :func:`wall_flux`."""
-    ni, nj, nk = res.shape[0], res.shape[1], res.shape[2]
-    for i in prange(ni):
+    :func:`wall_flux`.  Only the i rows < ``rows`` (the others keep their
+    values)."""
+    nj, nk = res.shape[1], res.shape[2]
+    for i in prange(rows):
         I = i + PAD
         for j in range(nj):
             for k in range(nk):
@@ -297,14 +298,15 @@ def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, nu, ome
 
 
 @kernel(parallel=True)
-def add_i_fluxes(q, grad, xcg, Si, Wi, res, lam_i, beta, nu, omega_k, muscl, ci0, ci1):
+def add_i_fluxes(q, grad, xcg, Si, Wi, res, lam_i, beta, nu, omega_k, muscl, ci0, ci1, rows):
     """Add the i-face fluxes to ``res`` (prange over j-slabs) and store the
     faces' LU-SGS coefficients in ``lam_i``; ``omega_k``, ``ci0``, ``ci1``
-    as in :func:`add_jk_fluxes` (for imin, imax)."""
+    as in :func:`add_jk_fluxes` (for imin, imax).  Only the cells of the i
+    rows < ``rows``: the faces 0 … rows, the cells beyond untouched."""
     ni, nj, nk = res.shape[0], res.shape[1], res.shape[2]
     for j in prange(nj):
         J = j + PAD
-        for f in range(ni + 1):
+        for f in range(rows + 1):
             for k in range(nk):
                 wall = (f == 0 and ci0[j, k] == WALL) or (f == ni and ci1[j, k] == WALL)
                 F0, F1, F2, F3, lm = _flux(
@@ -318,7 +320,7 @@ def add_i_fluxes(q, grad, xcg, Si, Wi, res, lam_i, beta, nu, omega_k, muscl, ci0
                     res[f - 1, j, k, 1] += F1
                     res[f - 1, j, k, 2] += F2
                     res[f - 1, j, k, 3] += F3
-                if f < ni:
+                if f < rows:
                     res[f, j, k, 0] -= F0
                     res[f, j, k, 1] -= F1
                     res[f, j, k, 2] -= F2

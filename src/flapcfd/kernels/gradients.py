@@ -23,10 +23,11 @@ def _add_face(grad, q, I, J, K, In, Jn, Kn, sgn, sx, sy, sz):
 
 
 @kernel(parallel=True)
-def cell_gradients(q, Si, Sj, Sk, vol, grad):
-    """Fill ``grad`` on the interior cells."""
-    ni, nj, nk = vol.shape
-    for i in prange(ni):
+def cell_gradients(q, Si, Sj, Sk, vol, grad, rows):
+    """Fill ``grad`` on the interior cells of the i rows < ``rows`` (the
+    others keep their values)."""
+    nj, nk = vol.shape[1], vol.shape[2]
+    for i in prange(rows):
         I = i + PAD
         for j in range(nj):
             J = j + PAD

@@ -206,12 +206,12 @@ def _plane_rhs(q, res, dq, dqf, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, bet
 
 @kernel(inline="always")
 def _chunk_lines(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
-                 lam_j, lam_k, beta, dq, dqf, j, fwd, ka, kb):
-    """The i lines k = ka … kb − 1 of plane j, solved exactly (i outermost,
-    so that the lines' cells are read k-contiguously)."""
-    ni = res.shape[0]
+                 lam_j, lam_k, beta, dq, dqf, j, fwd, ka, kb, rows):
+    """The i lines k = ka … kb − 1 of plane j, rows 0 … rows − 1, solved
+    exactly (i outermost, so that the lines' cells are read
+    k-contiguously)."""
     J = j + PAD
-    for i in range(ni):
+    for i in range(rows):
         I = i + PAD
         for k in range(ka, kb):
             K = k + PAD
@@ -228,7 +228,7 @@ def _chunk_lines(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, W
             for c in range(4):
                 dq[I, J, K, c] = (Minv[i, j, k, c, 0] * b0 + Minv[i, j, k, c, 1] * b1
                                   + Minv[i, j, k, c, 2] * b2 + Minv[i, j, k, c, 3] * b3)
-    for i in range(ni - 2, -1, -1):
+    for i in range(rows - 2, -1, -1):
         I = i + PAD
         for k in range(ka, kb):
             K = k + PAD
@@ -241,7 +241,7 @@ def _chunk_lines(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, W
 
 @kernel(parallel=True)
 def iline_sweeps(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
-                 lam_j, lam_k, beta, dq, dqf, nchunks):
+                 lam_j, lam_k, beta, dq, dqf, nchunks, rows):
     """Δq (padded, ghosts must be zero) from one forward and one backward
     line Gauss–Seidel pass over the j planes, the i lines solved exactly
     (pivots ``Minv`` from :func:`iline_factor`), the lines of a plane
@@ -254,14 +254,18 @@ def iline_sweeps(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, W
     the periodic neighbour), and in the backward pass the k ± 1 lines enter
     with their forward Δq, kept in ``dqf`` (ni, nj, nk, 4).  So a sweep is
     two parallel regions, not one or two per plane.  The result depends on
-    neither ``nchunks`` nor the number of threads."""
-    ni, nj, nk = res.shape[0], res.shape[1], res.shape[2]
+    neither ``nchunks`` nor the number of threads.
+
+    ``rows`` < ni: the lines cut after row ``rows`` − 1, Δq = 0 beyond (the
+    pivots of the whole lines are those of the cut ones: the elimination
+    runs from i = 0 outwards); Δq of the rows beyond is not written."""
+    nj, nk = res.shape[1], res.shape[2]
     for ch in prange(nchunks):
         ka, kb = ch * nk // nchunks, (ch + 1) * nk // nchunks
         for j in range(nj):
             _chunk_lines(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
-                         lam_i, lam_j, lam_k, beta, dq, dqf, j, True, ka, kb)
-            for i in range(ni):
+                         lam_i, lam_j, lam_k, beta, dq, dqf, j, True, ka, kb, rows)
+            for i in range(rows):
                 for k in range(ka, kb):
                     for c in range(4):
                         dqf[i, j, k, c] = dq[i + PAD, j + PAD, k + PAD, c]
@@ -269,7 +273,7 @@ def iline_sweeps(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, W
         ka, kb = ch * nk // nchunks, (ch + 1) * nk // nchunks
         for j in range(nj - 1, -1, -1):
             _chunk_lines(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
-                         lam_i, lam_j, lam_k, beta, dq, dqf, j, False, ka, kb)
+                         lam_i, lam_j, lam_k, beta, dq, dqf, j, False, ka, kb, rows)
 
 
 @kernel

@@ -212,10 +212,10 @@ def lusgs_sweeps_kblocks(q, res, diag, wslot, dblk, cut0, cut_implicit, j_period
 
 
 @kernel(parallel=True)
-def apply_update(q, dq):
-    """q += Δq on the interior cells."""
-    ni, nj, nk = q.shape[0] - 2 * PAD, q.shape[1] - 2 * PAD, q.shape[2] - 2 * PAD
-    for i in prange(ni):
+def apply_update(q, dq, rows):
+    """q += Δq on the interior cells of the i rows < ``rows``."""
+    nj, nk = q.shape[1] - 2 * PAD, q.shape[2] - 2 * PAD
+    for i in prange(rows):
         I = i + PAD
         for j in range(nj):
             J = j + PAD

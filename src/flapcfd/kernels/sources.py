@@ -24,7 +24,7 @@ from .flux import PAD
 @kernel(parallel=True)
 def add_sources(q, qn, qnm1, vol, src, has_src, Om, rdt, lam_i, lam_j, lam_k, cfl_inv, beta,
                 res, diag, sq_partial, div_partial, divsq_partial, weight, has_weight,
-                wsq_partial, wdivsq_partial):
+                wsq_partial, wdivsq_partial, rows):
     """Add the cell sources to ``res`` (in place) and fill the LU-SGS
     diagonal ``diag`` (…, 2: continuity, momentum).
 
@@ -52,10 +52,12 @@ def add_sources(q, qn, qnm1, vol, src, has_src, Om, rdt, lam_i, lam_j, lam_k, cf
         (the span cells of ``convergence = "span"`` and
         ``divergence_region = "span"``) in the same pass, the same values
         as :func:`weighted_residual_norm`; untouched otherwise.
+    rows : only the i rows < ``rows`` (their slabs' partial sums); the
+        others keep their values.
     """
-    ni, nj, nk = vol.shape
+    nj, nk = vol.shape[1], vol.shape[2]
     ox, oy, oz = Om[0], Om[1], Om[2]
-    for i in prange(ni):
+    for i in prange(rows):
         I = i + PAD
         acc = 0.0
         dacc = 0.0

@@ -22,6 +22,7 @@ API used by ``run.py``: :class:`FlowSolver` with :meth:`~FlowSolver.step`,
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -80,6 +81,10 @@ REFACTOR_ABOVE = 0.1
 #: while it is above that fraction (the first step's flow moves so far that
 #: one factorisation per cycle diverged on the paper grid)
 REST_STEPS = 2
+#: a step whose residual rises above this many times its smallest value of
+#: the step is diverging: with ω (``omega``, ``omega_span``) below 1 it is
+#: done again from its start with ω = 1 (docs/solver.md, "ω below one")
+DIVERGED_ABOVE = 100.0
 #: sub-iteration convergence tests (``SolverSettings.convergence``): the
 #: residual over the whole grid, the residual over the wing's span sections
 #: only, or the change of the wall loads; each together with the L2 ∇·u drop
@@ -89,6 +94,13 @@ CONVERGENCE_TESTS = ("global", "span", "loads")
 #: sections only (the cells of the ``"span"`` test), or the cells within
 #: ``divergence_distance`` of the wing's surface
 DIVERGENCE_REGIONS = ("global", "span", "near")
+#: where the fine sweeps after a step's first ``mg_cycles`` cycles update
+#: the iterate (``SolverSettings.sweep_region``): the whole grid, or the i
+#: rows of the ``divergence_region = "near"`` cells
+SWEEP_REGIONS = ("all", "near")
+#: rows beyond the last one holding a near cell that ``sweep_region =
+#: "near"`` still updates
+SWEEP_MARGIN = 2
 
 
 class SolverDivergence(RuntimeError):
@@ -171,18 +183,21 @@ class SolverSettings:
         Pseudo-time CFL number of the local time step, vol/Δτ = Σ_f λ_f/CFL
         (λ_f the faces' spectral radii with the viscous part).
     omega : float
-        Factor ω ≥ 1 on the inviscid spectral radius in the LU-SGS splitting.
+        Factor ω on the inviscid spectral radius in the sweeps' face
+        coefficients ½ω·max|λ| + ν|S|²/(d·S): ≥ 1 for the point sweeps
+        (LU-SGS); > 0 with ``relaxation = "iline"``.  Below 1 the sweeps'
+        dissipation comes closer to the flux's Roe matrix (whose tangential
+        eigenvalue U − W is far below the acoustic max|λ| near the wall),
+        and a step converges in fewer sweeps; 0.7 diverged on coarse, in the
+        sections beyond root and tip (docs/solver.md, "ω below one").  A
+        step that diverges with ω or ``omega_span`` below 1 is done again
+        with ω = 1 (:data:`DIVERGED_ABOVE`).  The converged solution does
+        not depend on it.
     omega_span : float
         With ``"iline"``: 0 (the default): ``omega`` everywhere; > 0: the
         ω of the span sections (the k sections with wall faces on the imin
         side; a k face between such a section and one beyond takes the
-        larger ω).  Below 1 the sweeps' dissipation ½ω·max|λ| comes closer
-        to the flux's Roe matrix (whose tangential eigenvalue U − W is far
-        below the acoustic max|λ| near the wall), and a step converges in
-        fewer sweeps.  ω = 0.7 everywhere diverged on coarse, in the
-        sections beyond root and tip, so those keep ``omega``
-        (docs/solver.md, "ω below one on the span").  The converged
-        solution does not depend on it.
+        larger ω).
     muscl : bool
         Third-order MUSCL κ = 1/3 reconstruction (else first order).
     wall_viscous_pressure : bool
@@ -286,6 +301,16 @@ class SolverSettings:
         residual, and on smoke, coarse and medium fine sweeps then reach
         the test for 9–22 % less time a step; on paper as fast as cycles
         (docs/solver.md, "Fine sweeps after the first cycles").
+    sweep_region : str
+        With ``mg_cycles``: where the fine sweeps after the cycles update the
+        iterate. ``"all"`` (the default): everywhere; ``"near"`` (with the i
+        lines, ``divergence_region = "near"`` and the global residual test):
+        the i rows < the last row holding a cell of the near region +
+        :data:`SWEEP_MARGIN` + 1, the i lines cut there, and the residuals
+        between the sweeps evaluated on those rows and the two beyond only
+        (the rest of R* and of its norms cannot have changed).  A sweep
+        stays global where the residual norm of the rows it leaves alone is
+        above half the step's residual target.
     drop_reference_steps : int
         0 (the default): every relative test (residual, ∇·u, span
         residual) measures the drop from the step's own first value.  N > 0:
@@ -330,6 +355,7 @@ class SolverSettings:
     mg_prolong: str = "trilinear"
     mg_damping: float = 1.0
     mg_cycles: int = 0
+    sweep_region: str = "all"
     drop_reference_steps: int = 0
 
     def __post_init__(self) -> None:
@@ -362,8 +388,10 @@ class SolverSettings:
             raise ValueError(f"loads_window must be >= 1, got {self.loads_window}")
         if not self.cfl > 0:
             raise ValueError(f"cfl must be positive, got {self.cfl}")
-        if not self.omega >= 1:
-            raise ValueError(f"omega must be >= 1 for a stable LU-SGS, got {self.omega}")
+        if not self.omega > 0 or (self.omega < 1 and self.relaxation != "iline"):
+            raise ValueError(f"omega must be >= 1 for the point sweeps (LU-SGS), > 0 with "
+                             f"relaxation = 'iline', got {self.omega} with relaxation = "
+                             f"{self.relaxation!r}")
         if not self.omega_span >= 0:
             raise ValueError(f"omega_span must be >= 0 (0: omega), got {self.omega_span}")
         if self.omega_span and self.relaxation != "iline":
@@ -403,6 +431,19 @@ class SolverSettings:
             raise ValueError(f"mg_damping must lie in (0, 2], got {self.mg_damping}")
         if self.mg_cycles < 0:
             raise ValueError(f"mg_cycles must be >= 0, got {self.mg_cycles}")
+        if self.sweep_region not in SWEEP_REGIONS:
+            raise ValueError(f"sweep_region must be one of {SWEEP_REGIONS}, got "
+                             f"{self.sweep_region!r}")
+        if self.sweep_region == "near":
+            need = {"relaxation": "iline", "divergence_region": "near", "convergence": "global"}
+            for key, value in need.items():
+                if getattr(self, key) != value:
+                    raise ValueError(f"sweep_region = 'near' needs {key} = {value!r}, got "
+                                     f"{getattr(self, key)!r}")
+            if self.multigrid_levels < 2 or self.mg_cycles < 1:
+                raise ValueError(f"sweep_region = 'near' needs multigrid_levels >= 2 and "
+                                 f"mg_cycles >= 1 (the sweeps after the cycles), got "
+                                 f"{self.multigrid_levels} and {self.mg_cycles}")
         if self.drop_reference_steps < 0:
             raise ValueError(f"drop_reference_steps must be >= 0, got "
                              f"{self.drop_reference_steps}")
@@ -429,7 +470,7 @@ CASE_KEYS = ("beta", "max_subiterations", "residual_drop", "convergence", "diver
              "divergence_region", "divergence_distance", "loads_tolerance", "loads_window",
              "multigrid_levels", "mg_pre", "mg_post", "mg_coarse", "mg_cycle", "mg_prolong",
              "mg_damping", "mg_cycles", "sheet_lines", "sheet_rows", "drop_reference_steps",
-             "relaxation", "line_refactor", "omega_span")
+             "relaxation", "line_refactor", "omega", "omega_span", "sweep_region")
 
 
 def _loads_within(loads: Array, before: Array, tol: float) -> bool:
@@ -452,6 +493,8 @@ class StepInfo:
     ``"gmres"``); ``converged`` whether the step met the settings' convergence test.
     ``div_region_0``/``div_region``: the L2 ∇·u over the cells of
     ``divergence_region`` when that is not ``"global"`` (else NaN).
+    ``redone``: the step diverged with ω below 1 and was done again with
+    ω = 1 (the counts are the second try's).
     """
 
     t: float
@@ -466,6 +509,7 @@ class StepInfo:
     div_l2: float = math.nan
     div_region_0: float = math.nan
     div_region: float = math.nan
+    redone: bool = False
 
 
 @dataclass
@@ -627,6 +671,7 @@ class FlowSolver:
         #: cell weights of the restricted norms and their volumes, by
         #: region ("span", "near:<distance>"), made on first use
         self._weights: dict[str, tuple[Array, float]] = {}
+        self._region_rows: dict[str, int] = {}  # sweep_region "near": rows per region
         self._span_partial = np.zeros(ni)
         self._span_divsq_partial = np.zeros(ni)
         #: the restricted norms' per-slab sums of the last residual() (filled
@@ -974,14 +1019,15 @@ class FlowSolver:
             self._src[..., 0] *= self.settings.beta
         self._frame_time = t
 
-    def _boundaries_and_gradients(self) -> None:
-        """Ghosts, cell gradients and wall pressure for the current iterate."""
+    def _boundaries_and_gradients(self, rows: int = 0) -> None:
+        """Ghosts, cell gradients (of the i rows < ``rows``, 0: all) and wall
+        pressure for the current iterate."""
         st = self.settings
         q, g = self._q, self._grad
         for s in self._sides:
             kn.fill_ghosts(q, s.axis, s.hi, s.codes, s.nrm, s.xf, s.dval, self._V, self._Om,
                            self._qinf, st.beta)
-        kn.cell_gradients(q, *self._S, self._vol, g)
+        kn.cell_gradients(q, *self._S, self._vol, g, rows or self.shape[0])
         for s in self._sides:
             kn.fill_ghost_gradients(g, s.axis, s.hi, s.codes)
         for s in self._sides:
@@ -1000,28 +1046,33 @@ class FlowSolver:
             om[self._span_k] = st.omega_span
         return om
 
-    def residual(self) -> tuple[float, float]:
+    def residual(self, rows: int = 0) -> tuple[float, float]:
         """Evaluate R* of the current iterate into the work array; returns
         (L2 norm of the residual per unit volume, max|∇·u|, L2 norm of ∇·u).
-        The frame state must have been set."""
+        The frame state must have been set.  ``rows`` > 0: only the cells of
+        the i rows < ``rows`` are evaluated, the others keep their R*, the
+        diagonal and their slabs' norms (exact where the iterate has not
+        changed since in the rows ≥ ``rows`` − 2: the residual's stencil
+        reaches two cells)."""
         st = self.settings
-        self._boundaries_and_gradients()
+        rows = rows or self.shape[0]
+        self._boundaries_and_gradients(rows)
         q, g, xcg = self._q, self._grad, self._xcg
         (Si, Sj, Sk), (Wi, Wj, Wk), (li, lj, lk) = self._S, self._W, self._lam
         muscl = 1.0 if st.muscl else 0.0
         c = [s.codes for s in self._sides]
         om = self._omega_sections()
         kn.add_jk_fluxes(q, g, xcg, Sj, Wj, Sk, Wk, self._res, lj, lk, st.beta, self.nu,
-                         om, muscl, c[2], c[3], c[4], c[5])
+                         om, muscl, c[2], c[3], c[4], c[5], rows)
         kn.add_i_fluxes(q, g, xcg, Si, Wi, self._res, li, st.beta, self.nu, om, muscl,
-                        c[0], c[1])
+                        c[0], c[1], rows)
         rdt = 0.0 if self.steady else 1.0 / self.dt
         key = self._test_weight_key()
         w = self._weight(key)[0] if key is not None else self._no_weight
         kn.add_sources(q, self._qn, self._qnm1, self._vol, self._src, self._has_src,
                        self._Om, rdt, li, lj, lk, 1.0 / st.cfl, st.beta, self._res, self._diag,
                        self._sq_partial, self._div_partial, self._divsq_partial, w,
-                       key is not None, self._wsq_partial, self._wdivsq_partial)
+                       key is not None, self._wsq_partial, self._wdivsq_partial, rows)
         self._fresh_weight = key
         return (math.sqrt(self._sq_partial.sum() / self._vol_total),
                 float(self._div_partial.max()),
@@ -1088,8 +1139,10 @@ class FlowSolver:
             self._no_slot = np.full(self.shape, -1, dtype=np.int32)
         return self._no_slot, self._dblk
 
-    def _line_sweep(self, update: bool = True, rhs: Array | None = None) -> None:
-        """Δq from one i-line symmetric Gauss–Seidel pass (relaxation "iline")."""
+    def _line_sweep(self, update: bool = True, rhs: Array | None = None, rows: int = 0) -> None:
+        """Δq from one i-line symmetric Gauss–Seidel pass (relaxation "iline");
+        ``rows`` > 0: on the i rows < ``rows`` only, the lines cut there
+        (Δq = 0 beyond)."""
         st = self.settings
         if self._line_work is None:
             ni, nj, nk = self.shape
@@ -1107,20 +1160,22 @@ class FlowSolver:
         kn.iline_sweeps(self._q, self._res if rhs is None else rhs, self._line_minv,
                         self._sides[0].codes, int(st.implicit_cut),
                         self._j_periodic * int(st.implicit_cut), *self._S, *self._W, *self._lam,
-                        st.beta, self._dq, self._line_forward, numba.get_num_threads())
+                        st.beta, self._dq, self._line_forward, numba.get_num_threads(),
+                        rows or self.shape[0])
         if st.sheet_lines:
             self._sheet_relax(rhs)
         if update:
-            kn.apply_update(self._q, self._dq)
+            kn.apply_update(self._q, self._dq, rows or self.shape[0])
 
-    def _sweep(self, update: bool = True, rhs: Array | None = None) -> None:
+    def _sweep(self, update: bool = True, rhs: Array | None = None, rows: int = 0) -> None:
         """Δq of one sweep (relaxation "lusgs" or "iline", or the
         preconditioner of "gmres") for the residual ``rhs`` (default the
-        current R*); q += Δq if ``update``."""
+        current R*); q += Δq if ``update``.  ``rows`` > 0 (the i lines
+        only): the i rows < ``rows`` alone."""
         st = self.settings
         if st.relaxation == "iline" or (st.relaxation == "gmres"
                                         and st.preconditioner == "iline"):
-            self._line_sweep(update, rhs)
+            self._line_sweep(update, rhs, rows)
             return
         wslot, dblk = self._blocks(invert=True)
         SWEEPS[st.sweep](self._q, self._res if rhs is None else rhs, self._diag, wslot, dblk,
@@ -1130,7 +1185,7 @@ class FlowSolver:
         if st.sheet_lines:
             self._sheet_relax(rhs)
         if update:
-            kn.apply_update(self._q, self._dq)
+            kn.apply_update(self._q, self._dq, self.shape[0])
 
     def _sheet_relax(self, rhs: Array | None) -> None:
         """The j-line pass of ``sheet_lines`` on the current Δq."""
@@ -1251,6 +1306,22 @@ class FlowSolver:
         self._first_norms = [*self._first_norms, (res0, d0, rs0)][-n:]
         return ref  # type: ignore[return-value]
 
+    def _sweep_rows(self, target: float) -> int:
+        """The rows a fine sweep after the cycles updates (0: all) under
+        ``sweep_region``, for a step whose residual target is ``target``
+        (the norms of the last :meth:`residual`)."""
+        if self.settings.sweep_region == "all":
+            return 0
+        key = self._region_key()
+        if key not in self._region_rows:
+            last = int(np.nonzero(self._weight(key)[0].any(axis=(1, 2)))[0].max())
+            self._region_rows[key] = last + 1 + SWEEP_MARGIN
+        rows = self._region_rows[key]
+        if rows + 2 >= self.shape[0]:
+            return 0
+        frozen = math.sqrt(self._sq_partial[rows + 2:].sum() / self._vol_total)
+        return rows if frozen <= 0.5 * target else 0
+
     def _refactor_lines(self, mg: Any, eager: bool, now: bool) -> None:
         """Have every level factor its line operators at every sweep
         (``eager``) or as ``line_refactor`` says, and anew at the next sweep
@@ -1262,23 +1333,51 @@ class FlowSolver:
 
     def step(self) -> StepInfo:
         """Advance one physical time step (sub-iterate to convergence or to
-        ``max_subiterations``)."""
+        ``max_subiterations``); a step that diverges with ω below 1 is done
+        again from its start with ω = 1 (``StepInfo.redone``)."""
         st = self.settings
         P = kn.PAD
         t_new = self.t if self.steady else self.t + self.dt
         self._set_frame(t_new)
         self._qnm1[...] = self._qprev
         self._qn[...] = self._q[P:-P, P:-P, P:-P]
+        low_omega = st.relaxation == "iline" and min(st.omega, st.omega_span or 1.0) < 1.0
+        first_norms = self._first_norms
+        info, diverged = self._subiterate(t_new, low_omega)
+        if diverged:
+            self._q[P:-P, P:-P, P:-P] = self._qn
+            self._first_norms = first_norms
+            self.settings = dataclasses.replace(st, omega=1.0, omega_span=0.0)
+            try:
+                info, _ = self._subiterate(t_new, False)
+            finally:
+                self.settings = st
+            info = dataclasses.replace(info, redone=True)
+        self._qprev[...] = self._qn
+        self.t = t_new
+        self.step_count += 1
+        self.check_finite()
+        return info
+
+    def _subiterate(self, t_new: float, watch: bool) -> tuple[StepInfo, bool]:
+        """The sub-iterations of the step to ``t_new`` from the current
+        iterate; with ``watch``, stopped as soon as the residual rises above
+        :data:`DIVERGED_ABOVE` times its smallest value (or is not finite).
+        Returns the step's StepInfo (step and time as after the step) and
+        whether it was stopped so."""
+        st = self.settings
         res0 = div0 = res = div = dl0 = dl = rs0 = res_last = 0.0
+        res_min = math.inf
         ds0 = ds = math.nan
         n_sub = 0
-        converged = False
+        converged = diverged = False
         use_l2 = st.divergence_norm == "l2"
         div_region = st.divergence_region != "global"
         test = st.convergence
         drop, ddrop = st.residual_drop, st.div_drop
         loads_prev: Array | None = None
         calm = 0  # consecutive sub-iterations with the loads within tolerance
+        rows = 0  # the rows the last sweep updated (0: all)
         mg = self.multigrid()
         from_rest = self.step_count < REST_STEPS
         self._refactor_lines(mg, from_rest and st.relaxation == "iline", True)
@@ -1286,7 +1385,7 @@ class FlowSolver:
             if mg is not None:
                 mg.start_step(t_new)
             for m in range(st.max_subiterations + 1):
-                res, div, dl = self.residual()
+                res, div, dl = self.residual(rows and min(rows + 2, self.shape[0]))
                 if self.sub_history is not None:
                     self.sub_history.append((res, dl))
                 if self.sub_monitor is not None:
@@ -1316,7 +1415,10 @@ class FlowSolver:
                                                          st.loads_tolerance) else 0
                     loads_prev = loads
                     converged = converged or (calm >= st.loads_window and div_ok)
-                if converged or n_sub >= st.max_subiterations or not math.isfinite(res):
+                res_min = min(res_min, res)
+                diverged = watch and not (res <= DIVERGED_ABOVE * res_min)
+                if (converged or diverged or n_sub >= st.max_subiterations
+                        or not math.isfinite(res)):
                     break
                 if st.relaxation == "iline" and m > 0:  # has the flow moved away from it?
                     far = res > REFACTOR_ABOVE * res0
@@ -1329,15 +1431,13 @@ class FlowSolver:
                     mg.cycle()
                     n_sub += 1
                     continue
-                self._sweep()
+                rows = self._sweep_rows(drop * ref[0])
+                self._sweep(rows=rows)
                 n_sub += 1
-        self._qprev[...] = self._qn
-        self.t = t_new
-        self.step_count += 1
-        self.check_finite()
-        return StepInfo(t=self.t, step=self.step_count, n_sub=n_sub, res0=res0, res=res,
+        info = StepInfo(t=t_new, step=self.step_count + 1, n_sub=n_sub, res0=res0, res=res,
                         div0=div0, div=div, converged=bool(converged), div_l2_0=dl0,
                         div_l2=dl, div_region_0=ds0, div_region=ds)
+        return info, diverged
 
     def loads(self) -> tuple[Array, Array]:
         """Force and moment about the wing-frame origin (the hinge) that the

@@ -165,7 +165,7 @@ def coarse_settings(st):  # noqa: ANN001, ANN201 (a SolverSettings)
     """The settings of the coarse levels: the fine ones without multigrid,
     with the global convergence norms (never tested there)."""
     return dataclasses.replace(st, multigrid_levels=0, convergence="global",
-                               divergence_region="global")
+                               divergence_region="global", sweep_region="all")
 
 
 class Multigrid:

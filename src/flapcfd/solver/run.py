@@ -225,8 +225,9 @@ def initial_flow(path: str | Path, case: Case, level: str, setup: Setup
     ``level`` (its ``setup``) starts from, and a sentence saying how it was
     carried over (:func:`flapcfd.solver.transfer.initial_state`: ``None``
     for the checkpoint as it is, on the same grid and step; else
-    interpolated to this grid and moved to this step).  :class:`RestartMismatch` when the file holds no
-    checkpoint at the end of a cycle or its grid cannot be rebuilt."""
+    interpolated to this grid and moved to this step).  :class:`RestartMismatch`
+    when the file holds no checkpoint at the end of a cycle or its grid cannot
+    be rebuilt."""
     from flapcfd.solver.transfer import initial_state
 
     rec = read_record(path)
@@ -354,6 +355,8 @@ class StepProgress(Observer):
             return
         s = (n - 1) % run.spc + 1
         mark = "" if info.converged else " (not converged)"
+        if info.redone:
+            mark += " (diverged with omega < 1: redone with omega 1)"
         drop = info.res / info.res0 if info.res0 > 0 else 0.0
         run.say(f"cycle {(n - 1) // run.spc + 1:3d} step {s:4d}/{run.spc} | sub "
                 f"{info.n_sub:3d} res {info.res:.2e} drop {drop:.1e} div "
