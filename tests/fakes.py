@@ -40,6 +40,7 @@ class StepInfo:
     res: float
     div: float
     converged: bool
+    redone: bool = False
 
 
 def transient_mean(c: int, N: int, r: float, a0: float = 1.0) -> float:
