@@ -309,8 +309,9 @@ class SolverSettings:
         :data:`SWEEP_MARGIN` + 1, the i lines cut there, and the residuals
         between the sweeps evaluated on those rows and the two beyond only
         (the rest of R* and of its norms cannot have changed).  A sweep
-        stays global where the residual norm of the rows it leaves alone is
-        above half the step's residual target.
+        stays global while the residual test does not hold, or where the
+        residual norm of the rows it leaves alone is above half the step's
+        residual target.
     drop_reference_steps : int
         0 (the default): every relative test (residual, ∇·u, span
         residual) measures the drop from the step's own first value.  N > 0:
@@ -1306,10 +1307,13 @@ class FlowSolver:
         self._first_norms = [*self._first_norms, (res0, d0, rs0)][-n:]
         return ref  # type: ignore[return-value]
 
-    def _sweep_rows(self, target: float) -> int:
+    def _sweep_rows(self, res: float, target: float) -> int:
         """The rows a fine sweep after the cycles updates (0: all) under
-        ``sweep_region``, for a step whose residual target is ``target``
-        (the norms of the last :meth:`residual`)."""
+        ``sweep_region``, for a step whose residual is ``res`` and its target
+        ``target`` (the norms of the last :meth:`residual`): the near rows
+        only while the residual test holds (the two rows beyond them are
+        evaluated, never relaxed: on medium the residual rose there above
+        its target and the step stalled)."""
         if self.settings.sweep_region == "all":
             return 0
         key = self._region_key()
@@ -1320,7 +1324,7 @@ class FlowSolver:
         if rows + 2 >= self.shape[0]:
             return 0
         frozen = math.sqrt(self._sq_partial[rows + 2:].sum() / self._vol_total)
-        return rows if frozen <= 0.5 * target else 0
+        return rows if frozen <= 0.5 * target and res <= target else 0
 
     def _refactor_lines(self, mg: Any, eager: bool, now: bool) -> None:
         """Have every level factor its line operators at every sweep
@@ -1431,7 +1435,7 @@ class FlowSolver:
                     mg.cycle()
                     n_sub += 1
                     continue
-                rows = self._sweep_rows(drop * ref[0])
+                rows = self._sweep_rows(res, drop * ref[0])
                 self._sweep(rows=rows)
                 n_sub += 1
         info = StepInfo(t=t_new, step=self.step_count + 1, n_sub=n_sub, res0=res0, res=res,
