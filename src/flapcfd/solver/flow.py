@@ -1345,7 +1345,7 @@ class FlowSolver:
         self._set_frame(t_new)
         self._qnm1[...] = self._qprev
         self._qn[...] = self._q[P:-P, P:-P, P:-P]
-        low_omega = st.relaxation == "iline" and min(st.omega, st.omega_span or 1.0) < 1.0
+        low_omega = min(st.omega, st.omega_span or 1.0) < 1.0  # the i lines only (settings)
         first_norms = self._first_norms
         info, diverged = self._subiterate(t_new, low_omega)
         if diverged:
@@ -1389,7 +1389,7 @@ class FlowSolver:
             if mg is not None:
                 mg.start_step(t_new)
             for m in range(st.max_subiterations + 1):
-                res, div, dl = self.residual(rows and min(rows + 2, self.shape[0]))
+                res, div, dl = self.residual(rows and rows + 2)  # _sweep_rows: rows + 2 < ni
                 if self.sub_history is not None:
                     self.sub_history.append((res, dl))
                 if self.sub_monitor is not None:
