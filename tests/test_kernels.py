@@ -201,10 +201,10 @@ def _flux_residual(q, xcg, m, W, beta=10.0, nu=0.01):
     lam = [np.zeros(a.shape[:-1]) for a in (m.Si, m.Sj, m.Sk)]
     per = lambda a, b: np.full((a, b), kn.PERIODIC, dtype=np.int8)  # noqa: E731
     om = np.ones(nk)
-    kn.add_jk_fluxes(q, grad, xcg, m.Sj, W[1], m.Sk, W[2], res, lam[1], lam[2], beta, nu, om,
-                     1.0, per(ni, nk), per(ni, nk), per(ni, nj), per(ni, nj), ni)
-    kn.add_i_fluxes(q, grad, xcg, m.Si, W[0], res, lam[0], beta, nu, om, 1.0, per(nj, nk),
-                    per(nj, nk), ni)
+    kn.add_jk_fluxes(q, grad, xcg, m.Sj, W[1], m.Sk, W[2], res, lam[1], lam[2], beta, beta, nu,
+                     om, 1.0, per(ni, nk), per(ni, nk), per(ni, nj), per(ni, nj), ni)
+    kn.add_i_fluxes(q, grad, xcg, m.Si, W[0], res, lam[0], beta, beta, nu, om, 1.0,
+                    per(nj, nk), per(nj, nk), ni)
     return res
 
 

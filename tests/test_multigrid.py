@@ -412,3 +412,56 @@ def test_omega_below_one_needs_the_lines(settings, match):
     with pytest.raises(ValueError, match=match):
         SolverSettings(**settings)
     assert SolverSettings(omega=0.8, relaxation="iline").omega == 0.8
+
+
+def test_beta_pseudo_scales_the_continuity_row_and_keeps_the_solution(smoke):
+    """``beta_pseudo`` (β_τ) changes the pseudo-time iteration alone: the
+    continuity row of R* comes out times β_τ/β, the momentum rows as they
+    were, and the face coefficients are those of A(β_τ) (λ_f grows with
+    β_τ, ∇·u and the residual norm stay the physical ones).  A step
+    converged deep gives the loads of β_τ = β, which ``beta`` itself set to
+    the same value does not (it moves the dissipation, so the flow)."""
+    s = _converged_smoke(smoke, 1e-3)
+    state = s.state()
+    smoother = dict(relaxation="iline", sheet_lines=True, sheet_rows=3, multigrid_levels=3,
+                    mg_pre=2, mg_post=2)
+
+    def evaluate(**settings):
+        s.settings = SolverSettings(**smoother, **settings)
+        s.load_state(state)
+        s._set_frame(s.t)
+        norms = s.residual()
+        return norms, s._res.copy(), [a.copy() for a in s._lam]
+
+    n0, r0, l0 = evaluate()
+    n1, r1, l1 = evaluate(beta_pseudo=10.0)  # = beta: the same, bit for bit
+    assert n1 == n0
+    np.testing.assert_array_equal(r1, r0)
+    for a, b in zip(l1, l0):
+        np.testing.assert_array_equal(a, b)
+    n4, r4, l4 = evaluate(beta_pseudo=40.0)
+    np.testing.assert_allclose(r4[..., 0], 4.0 * r0[..., 0], rtol=1e-12,
+                               atol=1e-13 * np.abs(r0[..., 0]).max())
+    np.testing.assert_array_equal(r4[..., 1:], r0[..., 1:])
+    np.testing.assert_allclose(n4, n0, rtol=1e-12)
+    for a, b in zip(l4, l0):
+        assert (a >= b).all() and (a > b).any()
+
+    out = {}
+    for name, extra in (("beta", {}), ("beta_pseudo", {"beta_pseudo": 5.0}),
+                        ("beta 5", {"beta": 5.0})):
+        s.settings = SolverSettings(**smoother, **extra, residual_drop=1e-8,
+                                    max_subiterations=2000)
+        s.load_state(state)
+        info = s.step()
+        assert info.converged, (name, info)
+        out[name] = np.concatenate(s.loads())
+    np.testing.assert_allclose(out["beta_pseudo"], out["beta"], rtol=0, atol=1e-6)
+    assert np.abs(out["beta 5"] - out["beta"]).max() > 1e-3
+
+
+def test_beta_pseudo_is_validated():
+    with pytest.raises(ValueError, match="beta_pseudo must be >= 0"):
+        SolverSettings(beta_pseudo=-1.0)
+    assert SolverSettings(beta=10.0).beta_tau == 10.0
+    assert SolverSettings(beta=10.0, beta_pseudo=4.0).beta_tau == 4.0

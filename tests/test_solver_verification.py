@@ -321,8 +321,8 @@ def test_flux_through_the_cut_is_conservative(oh_grid, hoverfly_motion):
         for j in range(nj // 2):
             jm = nj - 1 - j
             f = [np.array(kn.face_flux(s._q, s._grad, s._xcg, P, jj + P, k + P, 1, 0, 0,
-                                       *m.Si[0, jj, k], s._W[0][0, jj, k], 10.0, 0.01, 1.0,
-                                       1.0)[:4]) for jj in (j, jm)]
+                                       *m.Si[0, jj, k], s._W[0][0, jj, k], 10.0, 10.0, 0.01,
+                                       1.0, 1.0)[:4]) for jj in (j, jm)]
             assert np.allclose(f[0], -f[1], rtol=1e-12, atol=1e-12 * np.abs(f[0]).max())
 
 

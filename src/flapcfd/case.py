@@ -60,6 +60,7 @@ SIGNATURE_DEFAULTS = {
     ("cfd", "sweep_region"): "all",
     ("cfd", "drop_reference_steps"): 0,
     ("cfd", "divergence_distance"): 2.0,
+    ("cfd", "beta_pseudo"): 0.0,
 }
 #: Tables that never enter a CFD run's flow: the case's names, the derivs
 #: pipeline's tables, and the quasi-steady model's coefficients.
@@ -212,8 +213,13 @@ CASE_SCHEMA: dict[str, Table] = {
                 default=0.005, lo=0, lo_open=True,
             ),
             "beta": F(
-                "float", "artificial-compressibility parameter", default=10.0, lo=0, hi=1e4,
-                lo_open=True,
+                "float", "artificial-compressibility parameter of the discretisation (its "
+                "dissipation, so it moves the flow)", default=10.0, lo=0, hi=1e4, lo_open=True,
+            ),
+            "beta_pseudo": F(
+                "float", "artificial-compressibility parameter of the pseudo-time iteration "
+                "alone (0: beta); the converged flow stays that of beta (docs/solver.md)",
+                default=0.0, lo=0, hi=1e4,
             ),
             "max_subiterations": F("int", "pseudo-time sub-iterations per step at most",
                                    default=30, lo=1, hi=100000),

@@ -29,6 +29,13 @@ form with two matrix-vector products.  The divided differences stay bounded
 when λ₀ approaches λ₊ or λ₋ (their sign-split forms never divide by a small
 number), so no eigenvector matrix, which degenerates there, is needed.
 
+β of the pseudo time (``beta_tau``): the β above is the discretisation's
+(it sets the dissipation, so the flow); the sweeps may iterate with
+another, β_τ.  The residual kernels then return the continuity row times
+β_τ/β — the system diag(β_τ/β, 1, 1, 1) R = 0, whose solution is that of
+R = 0 — and the faces' coefficients from max|λ(A(β_τ))|: the row-scaled
+Jacobian's inviscid part is exactly A(β_τ).
+
 Reconstruction: MUSCL κ = 1/3 without limiter (third-order upwind-biased in
 index space), or first order.
 
@@ -159,10 +166,17 @@ def face_visc(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz):
 
 
 @kernel(inline="always")
-def face_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega, muscl):
+def face_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, beta_tau, nu, omega,
+              muscl):
     """Numerical flux (inviscid FDS + viscous) through the face between
     padded cells (I−d) and (I, J, K), and the face's LU-SGS coefficient
     ½ω·max|λ| + ν|S|²/(d·S).
+
+    ``beta`` is the β of the discretisation (the flux and its dissipation
+    |A(β)|); ``beta_tau`` the β of the pseudo-time iteration: the
+    continuity row comes back times β_τ/β (so that it reads β_τ × the
+    numerical volume flux) and max|λ| is that of A(β_τ).  The converged
+    solution does not depend on β_τ.
 
     Returns
     -------
@@ -197,9 +211,13 @@ def face_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega,
         0.5 * (uL + uR), 0.5 * (vL + vR), 0.5 * (wL + wR), sx, sy, sz, w, beta,
         pR - pL, uR - uL, vR - vL, wR - wL,
     )
+    if beta_tau != beta:
+        a, b, c = ac_eigenvalues(0.5 * (uL + uR), 0.5 * (vL + vR), 0.5 * (wL + wR), sx, sy, sz,
+                                 w, beta_tau)
+        rad = max(a, -c, abs(b))
     gx, gy, gz, cv = face_visc(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz)
     return (
-        f0 - 0.5 * d0,
+        (beta_tau / beta) * (f0 - 0.5 * d0),
         f1 - 0.5 * d1 - nu * gx,
         f2 - 0.5 * d2 - nu * gy,
         f3 - 0.5 * d3 - nu * gz,
@@ -208,9 +226,10 @@ def face_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega,
 
 
 @kernel(inline="always")
-def wall_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega):
+def wall_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta_tau, nu, omega):
     """Flux through a wall face between the ghost (I−d) and the cell
-    (I, J, K), same returns as :func:`face_flux`.
+    (I, J, K), same returns as :func:`face_flux` (the wall's flux does not
+    depend on the discretisation's β: only ``beta_tau`` enters).
 
     No fluid crosses a wall: the volume flux is the grid flux W itself (the
     exact face integral, so the geometric conservation law holds for wall
@@ -223,30 +242,32 @@ def wall_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega)
     pw = 0.5 * (q[I, J, K, 0] + q[IL, JL, KL, 0])
     rad = ac_eigenvalues(0.5 * (q[I, J, K, 1] + q[IL, JL, KL, 1]),
                          0.5 * (q[I, J, K, 2] + q[IL, JL, KL, 2]),
-                         0.5 * (q[I, J, K, 3] + q[IL, JL, KL, 3]), sx, sy, sz, w, beta)
+                         0.5 * (q[I, J, K, 3] + q[IL, JL, KL, 3]), sx, sy, sz, w, beta_tau)
     gx, gy, gz, cv = face_visc(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz)
-    return (beta * w, pw * sx - nu * gx, pw * sy - nu * gy, pw * sz - nu * gz,
+    return (beta_tau * w, pw * sx - nu * gx, pw * sy - nu * gy, pw * sz - nu * gz,
             0.5 * omega * max(rad[0], -rad[2], abs(rad[1])) + nu * cv)
 
 
 @kernel(inline="always")
-def _flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega, muscl, wall):
+def _flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, beta_tau, nu, omega, muscl,
+          wall):
     if wall:
-        return wall_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega)
-    return face_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, nu, omega, muscl)
+        return wall_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta_tau, nu, omega)
+    return face_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, beta_tau, nu, omega,
+                     muscl)
 
 
 @kernel(parallel=True)
-def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, nu, omega_k, muscl,
-                  cj0, cj1, ck0, ck1, rows):
+def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, beta_tau, nu, omega_k,
+                  muscl, cj0, cj1, ck0, ck1, rows):
     """Set ``res`` to the j- and k-face fluxes (prange over i-slabs: each
     thread owns the cells of its slab) and store the faces' LU-SGS
     coefficients in ``lam_j``, ``lam_k``.  ``omega_k`` (nk,): the ω of the
     coefficients per k section (a k face takes the larger of its two
     cells').  ``cj0``, ``cj1``, ``ck0``, ``ck1``: kind codes of the
     boundary faces (jmin, jmax, kmin, kmax), whose WALL faces take
-    :func:`wall_flux`.  Only the i rows < ``rows`` (the others keep their
-    values)."""
+    :func:`wall_flux`.  ``beta``, ``beta_tau``: as in :func:`face_flux`.
+    Only the i rows < ``rows`` (the others keep their values)."""
     nj, nk = res.shape[1], res.shape[2]
     for i in prange(rows):
         I = i + PAD
@@ -260,7 +281,7 @@ def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, nu, ome
                 F0, F1, F2, F3, lm = _flux(
                     q, grad, xcg, I, f + PAD, k + PAD, 0, 1, 0,
                     Sj[i, f, k, 0], Sj[i, f, k, 1], Sj[i, f, k, 2], Wj[i, f, k],
-                    beta, nu, omega_k[k], muscl, wall,
+                    beta, beta_tau, nu, omega_k[k], muscl, wall,
                 )
                 lam_j[i, f, k] = lm
                 if f > 0:
@@ -282,7 +303,7 @@ def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, nu, ome
                 F0, F1, F2, F3, lm = _flux(
                     q, grad, xcg, I, j + PAD, f + PAD, 0, 0, 1,
                     Sk[i, j, f, 0], Sk[i, j, f, 1], Sk[i, j, f, 2], Wk[i, j, f],
-                    beta, nu, om, muscl, wall,
+                    beta, beta_tau, nu, om, muscl, wall,
                 )
                 lam_k[i, j, f] = lm
                 if f > 0:
@@ -298,11 +319,13 @@ def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, nu, ome
 
 
 @kernel(parallel=True)
-def add_i_fluxes(q, grad, xcg, Si, Wi, res, lam_i, beta, nu, omega_k, muscl, ci0, ci1, rows):
+def add_i_fluxes(q, grad, xcg, Si, Wi, res, lam_i, beta, beta_tau, nu, omega_k, muscl, ci0, ci1,
+                 rows):
     """Add the i-face fluxes to ``res`` (prange over j-slabs) and store the
-    faces' LU-SGS coefficients in ``lam_i``; ``omega_k``, ``ci0``, ``ci1``
-    as in :func:`add_jk_fluxes` (for imin, imax).  Only the cells of the i
-    rows < ``rows``: the faces 0 … rows, the cells beyond untouched."""
+    faces' LU-SGS coefficients in ``lam_i``; ``beta``, ``beta_tau``,
+    ``omega_k``, ``ci0``, ``ci1`` as in :func:`add_jk_fluxes` (for imin,
+    imax).  Only the cells of the i rows < ``rows``: the faces 0 … rows,
+    the cells beyond untouched."""
     ni, nj, nk = res.shape[0], res.shape[1], res.shape[2]
     for j in prange(nj):
         J = j + PAD
@@ -312,7 +335,7 @@ def add_i_fluxes(q, grad, xcg, Si, Wi, res, lam_i, beta, nu, omega_k, muscl, ci0
                 F0, F1, F2, F3, lm = _flux(
                     q, grad, xcg, f + PAD, J, k + PAD, 1, 0, 0,
                     Si[f, j, k, 0], Si[f, j, k, 1], Si[f, j, k, 2], Wi[f, j, k],
-                    beta, nu, omega_k[k], muscl, wall,
+                    beta, beta_tau, nu, omega_k[k], muscl, wall,
                 )
                 lam_i[f, j, k] = lm
                 if f > 0:

@@ -114,7 +114,16 @@ class SolverSettings:
     Attributes
     ----------
     beta : float
-        Artificial-compressibility parameter β.
+        Artificial-compressibility parameter β of the discretisation: the
+        flux-difference dissipation |A(β)| and the far-field ghosts (it
+        moves the solution, through the dissipation ∝ √β).
+    beta_pseudo : float
+        β of the pseudo-time iteration alone (0: ``beta``): the continuity
+        row of R* is multiplied by β_τ/β before the sweeps, whose
+        Jacobians and face coefficients are those of A(β_τ) (and so are
+        the FAS levels'), so the pseudo-acoustic waves that carry the
+        continuity error move at √β_τ while the converged flow stays
+        that of ``beta`` (docs/solver.md, "β of the pseudo time").
     max_subiterations : int
         Pseudo-time sub-iterations per physical step at most.
     residual_drop : float
@@ -323,6 +332,7 @@ class SolverSettings:
     """
 
     beta: float = 10.0
+    beta_pseudo: float = 0.0
     max_subiterations: int = 30
     residual_drop: float = 1e-2
     divergence_norm: str = "l2"
@@ -362,6 +372,8 @@ class SolverSettings:
     def __post_init__(self) -> None:
         if not self.beta > 0:
             raise ValueError(f"beta must be positive, got {self.beta}")
+        if not self.beta_pseudo >= 0:
+            raise ValueError(f"beta_pseudo must be >= 0 (0: beta), got {self.beta_pseudo}")
         if self.max_subiterations < 1:
             raise ValueError(f"max_subiterations must be >= 1, got {self.max_subiterations}")
         if not 0 < self.residual_drop < 1:
@@ -450,6 +462,11 @@ class SolverSettings:
                              f"{self.drop_reference_steps}")
 
     @property
+    def beta_tau(self) -> float:
+        """β of the pseudo-time iteration (``beta_pseudo``, else ``beta``)."""
+        return self.beta_pseudo or self.beta
+
+    @property
     def div_drop(self) -> float:
         """The drop of ∇·u a step needs (``divergence_drop``, else
         ``residual_drop``)."""
@@ -467,11 +484,12 @@ class SolverSettings:
 
 
 #: The settings a case file's ``[cfd]`` table holds (docs/case-files.md).
-CASE_KEYS = ("beta", "max_subiterations", "residual_drop", "convergence", "divergence_drop",
-             "divergence_region", "divergence_distance", "loads_tolerance", "loads_window",
-             "multigrid_levels", "mg_pre", "mg_post", "mg_coarse", "mg_cycle", "mg_prolong",
-             "mg_damping", "mg_cycles", "sheet_lines", "sheet_rows", "drop_reference_steps",
-             "relaxation", "line_refactor", "omega", "omega_span", "sweep_region")
+CASE_KEYS = ("beta", "beta_pseudo", "max_subiterations", "residual_drop", "convergence",
+             "divergence_drop", "divergence_region", "divergence_distance", "loads_tolerance",
+             "loads_window", "multigrid_levels", "mg_pre", "mg_post", "mg_coarse", "mg_cycle",
+             "mg_prolong", "mg_damping", "mg_cycles", "sheet_lines", "sheet_rows",
+             "drop_reference_steps", "relaxation", "line_refactor", "omega", "omega_span",
+             "sweep_region")
 
 
 def _loads_within(loads: Array, before: Array, tol: float) -> bool:
@@ -904,7 +922,7 @@ class FlowSolver:
         """Both restricted norms' per-slab sums of the work array with the
         weight ``key``, by a pass."""
         kn.weighted_residual_norm(self._res, self._vol, self._weight(key)[0],
-                                  self.settings.beta, self._span_partial,
+                                  self.settings.beta_tau, self._span_partial,
                                   self._span_divsq_partial)
 
     def iterate_loads(self) -> Array:
@@ -1017,7 +1035,7 @@ class FlowSolver:
         if self._source is not None:
             s = np.asarray(self._source(t, self.metrics.xc), dtype=np.float64)
             self._src[...] = s * self._vol[..., None]
-            self._src[..., 0] *= self.settings.beta
+            self._src[..., 0] *= self.settings.beta_tau
         self._frame_time = t
 
     def _boundaries_and_gradients(self, rows: int = 0) -> None:
@@ -1063,15 +1081,16 @@ class FlowSolver:
         muscl = 1.0 if st.muscl else 0.0
         c = [s.codes for s in self._sides]
         om = self._omega_sections()
-        kn.add_jk_fluxes(q, g, xcg, Sj, Wj, Sk, Wk, self._res, lj, lk, st.beta, self.nu,
+        bt = st.beta_tau
+        kn.add_jk_fluxes(q, g, xcg, Sj, Wj, Sk, Wk, self._res, lj, lk, st.beta, bt, self.nu,
                          om, muscl, c[2], c[3], c[4], c[5], rows)
-        kn.add_i_fluxes(q, g, xcg, Si, Wi, self._res, li, st.beta, self.nu, om, muscl,
+        kn.add_i_fluxes(q, g, xcg, Si, Wi, self._res, li, st.beta, bt, self.nu, om, muscl,
                         c[0], c[1], rows)
         rdt = 0.0 if self.steady else 1.0 / self.dt
         key = self._test_weight_key()
         w = self._weight(key)[0] if key is not None else self._no_weight
         kn.add_sources(q, self._qn, self._qnm1, self._vol, self._src, self._has_src,
-                       self._Om, rdt, li, lj, lk, 1.0 / st.cfl, st.beta, self._res, self._diag,
+                       self._Om, rdt, li, lj, lk, 1.0 / st.cfl, bt, self._res, self._diag,
                        self._sq_partial, self._div_partial, self._divsq_partial, w,
                        key is not None, self._wsq_partial, self._wdivsq_partial, rows)
         self._fresh_weight = key
@@ -1129,12 +1148,12 @@ class FlowSolver:
                 if invert:
                     kn.wall_block_diagonal(self._q, self._diag, *self._lam, *self._S, *self._W,
                                            self._slot_cell, self._wf_slot, self._wf_face,
-                                           self._wf_ds, st.beta, self.nu, self._dblk,
+                                           self._wf_ds, st.beta_tau, self.nu, self._dblk,
                                            self._dblk_work)
                 else:
                     kn.wall_block_matrix(self._q, self._diag, *self._lam, *self._S, *self._W,
                                          self._slot_cell, self._wf_slot, self._wf_face,
-                                         self._wf_dn, st.beta, self.nu, self._dblk)
+                                         self._wf_dn, st.beta_tau, self.nu, self._dblk)
             return self._wslot, self._dblk
         if self._no_slot is None:
             self._no_slot = np.full(self.shape, -1, dtype=np.int32)
@@ -1155,13 +1174,13 @@ class FlowSolver:
         if self._line_age < 0 or 0 < st.line_refactor <= self._line_age or self._line_eager:
             wslot, dblk = self._blocks(invert=False)
             kn.iline_factor(self._q, self._diag, wslot, dblk, self._S[0], self._W[0],
-                            self._lam[0], st.beta, self._line_minv, *self._line_work)
+                            self._lam[0], st.beta_tau, self._line_minv, *self._line_work)
             self._line_age = 0
         self._line_age += 1
         kn.iline_sweeps(self._q, self._res if rhs is None else rhs, self._line_minv,
                         self._sides[0].codes, int(st.implicit_cut),
                         self._j_periodic * int(st.implicit_cut), *self._S, *self._W, *self._lam,
-                        st.beta, self._dq, self._line_forward, numba.get_num_threads(),
+                        st.beta_tau, self._dq, self._line_forward, numba.get_num_threads(),
                         rows or self.shape[0])
         if st.sheet_lines:
             self._sheet_relax(rhs)
@@ -1182,7 +1201,7 @@ class FlowSolver:
         SWEEPS[st.sweep](self._q, self._res if rhs is None else rhs, self._diag, wslot, dblk,
                          self._sides[0].codes,
                          int(st.implicit_cut), self._j_periodic * int(st.implicit_cut), *self._S,
-                         *self._W, *self._lam, st.beta, self._dq)
+                         *self._W, *self._lam, st.beta_tau, self._dq)
         if st.sheet_lines:
             self._sheet_relax(rhs)
         if update:
@@ -1204,7 +1223,7 @@ class FlowSolver:
             return
         kn.jline_sheet_relax(self._q, self._res if rhs is None else rhs, self._diag,
                              self._sheet_k, self._sides[0].codes, int(st.implicit_cut),
-                             *self._S, *self._W, *self._lam, st.beta, self._dq,
+                             *self._S, *self._W, *self._lam, st.beta_tau, self._dq,
                              *self._sheet_work, st.sheet_rows)
 
     def _precondition(self, v: Array) -> Array:
@@ -1230,16 +1249,16 @@ class FlowSolver:
             # weights of the convergence norm: r/vol, continuity over β
             wsq = np.empty(self._res.shape)
             wsq[...] = 1.0 / np.sqrt(self._vol)[..., None]
-            wsq[..., 0] /= st.beta
+            wsq[..., 0] /= st.beta_tau
             ws = (np.empty((st.krylov_dim + 1, n)), np.empty((st.krylov_dim, n)), wsq,
                   np.empty(self._res.shape), np.empty(self._diag.shape),
-                  [np.empty(a.shape) for a in self._lam], np.empty(qi.shape), st.beta)
+                  [np.empty(a.shape) for a in self._lam], np.empty(qi.shape), st.beta_tau)
             self._gm_work = ws
         V, Z, wsq, R0, diag0, lam0, q0, wbeta = ws
-        if wbeta != st.beta:
+        if wbeta != st.beta_tau:
             wsq[...] = 1.0 / np.sqrt(self._vol)[..., None]
-            wsq[..., 0] /= st.beta
-            self._gm_work = ws = ws[:-1] + (st.beta,)
+            wsq[..., 0] /= st.beta_tau
+            self._gm_work = ws = ws[:-1] + (st.beta_tau,)
         R0[...] = self._res
         diag0[...] = self._diag
         for a, a0 in zip(self._lam, lam0):
