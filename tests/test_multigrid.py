@@ -233,6 +233,21 @@ def test_coarse_levels_follow_a_changed_motion(tiny, hoverfly_case):
     np.testing.assert_allclose(c._V, V)
 
 
+#: the smoother and cycle of cases/hoverfly-converged.toml on the smoke levels
+_SMOOTHER = dict(relaxation="iline", sheet_lines=True, sheet_rows=3, multigrid_levels=3,
+                 mg_pre=2, mg_post=2)
+
+
+def _evaluate(s, state, **settings):
+    """(norms, R*, face coefficients) of ``state`` with the smoother's
+    settings and ``settings``."""
+    s.settings = SolverSettings(**_SMOOTHER, **settings)
+    s.load_state(state)
+    s._set_frame(s.t)
+    norms = s.residual()
+    return norms, s._res.copy(), [a.copy() for a in s._lam]
+
+
 def test_omega_span_lowers_the_span_coefficients_only_and_keeps_the_solution(smoke):
     """omega_span sets ω in the face coefficients of the span sections (the
     k faces between a span section and one beyond keep ``omega``) and
@@ -243,17 +258,8 @@ def test_omega_span_lowers_the_span_coefficients_only_and_keeps_the_solution(smo
     state = s.state()
     span = (s._sides[0].codes == kn.WALL).any(axis=0)
     assert span.any() and not span.all()
-    smoother = dict(relaxation="iline", sheet_lines=True, sheet_rows=3, multigrid_levels=3,
-                    mg_pre=2, mg_post=2)
-
-    def lams(**settings):
-        s.settings = SolverSettings(**smoother, **settings)
-        s.load_state(state)
-        s._set_frame(s.t)
-        s.residual()
-        return [a.copy() for a in s._lam]
-
-    one, two, low = lams(), lams(omega=2.0), lams(omega_span=0.8)
+    one, two, low = (_evaluate(s, state, **kw)[2]
+                     for kw in ({}, {"omega": 2.0}, {"omega_span": 0.8}))
     for d in range(3):
         want = one[d] + (0.8 - 1.0) * (two[d] - one[d])
         sel = np.zeros(one[d].shape, dtype=bool)
@@ -267,7 +273,7 @@ def test_omega_span_lowers_the_span_coefficients_only_and_keeps_the_solution(smo
 
     out = {}
     for om in (0.0, 0.8):
-        s.settings = SolverSettings(**smoother, omega_span=om, residual_drop=1e-8,
+        s.settings = SolverSettings(**_SMOOTHER, omega_span=om, residual_drop=1e-8,
                                     max_subiterations=2000)
         s.load_state(state)
         info = s.step()
@@ -288,8 +294,7 @@ def test_omega_span_is_refused_where_it_does_not_apply(settings, match):
 
 #: the smoother and cycle of cases/hoverfly-converged.toml, with the sweeps
 #: after one cycle and a near region that leaves rows out on smoke
-_LOCAL = dict(relaxation="iline", sheet_lines=True, sheet_rows=3, multigrid_levels=3, mg_pre=2,
-              mg_post=2, mg_cycles=1, divergence_region="near", divergence_distance=0.3)
+_LOCAL = dict(_SMOOTHER, mg_cycles=1, divergence_region="near", divergence_distance=0.3)
 
 
 def _region_arrays(s):
@@ -385,8 +390,7 @@ def test_a_step_diverging_with_omega_below_one_is_redone_with_omega_one(smoke):
     on its own, in fewer sub-iterations."""
     s = _converged_smoke(smoke, 1e-3)
     state = s.state()
-    smoother = dict(relaxation="iline", sheet_lines=True, sheet_rows=3, multigrid_levels=3,
-                    mg_pre=2, mg_post=2, residual_drop=1e-6, max_subiterations=300,
+    smoother = dict(_SMOOTHER, residual_drop=1e-6, max_subiterations=300,
                     drop_reference_steps=4)
     out = {}
     for om in (1.0, 0.8, 0.5):
@@ -423,23 +427,13 @@ def test_beta_pseudo_scales_the_continuity_row_and_keeps_the_solution(smoke):
     the same value does not (it moves the dissipation, so the flow)."""
     s = _converged_smoke(smoke, 1e-3)
     state = s.state()
-    smoother = dict(relaxation="iline", sheet_lines=True, sheet_rows=3, multigrid_levels=3,
-                    mg_pre=2, mg_post=2)
-
-    def evaluate(**settings):
-        s.settings = SolverSettings(**smoother, **settings)
-        s.load_state(state)
-        s._set_frame(s.t)
-        norms = s.residual()
-        return norms, s._res.copy(), [a.copy() for a in s._lam]
-
-    n0, r0, l0 = evaluate()
-    n1, r1, l1 = evaluate(beta_pseudo=10.0)  # = beta: the same, bit for bit
+    n0, r0, l0 = _evaluate(s, state)
+    n1, r1, l1 = _evaluate(s, state, beta_pseudo=10.0)  # = beta: the same, bit for bit
     assert n1 == n0
     np.testing.assert_array_equal(r1, r0)
     for a, b in zip(l1, l0):
         np.testing.assert_array_equal(a, b)
-    n4, r4, l4 = evaluate(beta_pseudo=40.0)
+    n4, r4, l4 = _evaluate(s, state, beta_pseudo=40.0)
     np.testing.assert_allclose(r4[..., 0], 4.0 * r0[..., 0], rtol=1e-12,
                                atol=1e-13 * np.abs(r0[..., 0]).max())
     np.testing.assert_array_equal(r4[..., 1:], r0[..., 1:])
@@ -450,7 +444,7 @@ def test_beta_pseudo_scales_the_continuity_row_and_keeps_the_solution(smoke):
     out = {}
     for name, extra in (("beta", {}), ("beta_pseudo", {"beta_pseudo": 5.0}),
                         ("beta 5", {"beta": 5.0})):
-        s.settings = SolverSettings(**smoother, **extra, residual_drop=1e-8,
+        s.settings = SolverSettings(**_SMOOTHER, **extra, residual_drop=1e-8,
                                     max_subiterations=2000)
         s.load_state(state)
         info = s.step()
