@@ -3,11 +3,12 @@ convergence test and the loads-based one, in the same process.
 
     NUMBA_CACHE_DIR=.numba_cache .venv/bin/python benchmarks/converged_beat.py \\
         [--levels smoke,coarse] [--medium] [--steps N] [--start LEVEL=RUN.h5 ...]
-        [--threads N] [--set NAME:KEY=VALUE,...]
+        [--threads N] [--set NAME:KEY=VALUE,...] [--steps-for NAME=N ...]
 
 Per level, from the same flow (a run file's checkpoint with ``--start``,
-else the impulsive start), one beat (or ``--steps`` steps) with each test
-(``--set`` replaces the list):
+else the impulsive start), one beat (or ``--steps`` steps; ``--steps-for``
+per test, e.g. a quarter beat of a slow baseline) with each test (``--set``
+replaces the list):
 
 * ``default``: the case's [cfd] settings as they are (global test, drop
   10⁻², at most 30 sub-iterations: not a converged beat);
@@ -108,6 +109,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--start", action="append", default=[], metavar="LEVEL=RUN.h5",
                     help="start that level from this run file's flow at the end of a cycle "
                     "(another level's or time step's is carried over)")
+    ap.add_argument("--steps-for", action="append", default=[], metavar="NAME=N",
+                    help="steps of that test (overrides --steps; repeatable)")
     ap.add_argument("--threads", type=int, default=0, help="numba threads (0: all)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME:KEY=VALUE,...",
                     help="the tests to compare (replaces the built-in list; repeatable)")
@@ -119,6 +122,10 @@ def main(argv: list[str] | None = None) -> int:
     levels = [x for x in a.levels.split(",") if x] + ["medium"] * a.medium
     starts = dict(x.split("=", 1) for x in a.start)
     tests = dict(x.split(":", 1) for x in a.set) if a.set else TESTS
+    steps_for = {k: int(v) for k, v in (x.split("=", 1) for x in a.steps_for)}
+    unknown = set(steps_for) - set(tests)
+    if unknown:
+        ap.error(f"--steps-for names no test: {', '.join(sorted(unknown))}")
     case = load_case(a.case)
     rows = []
     for level in levels:
@@ -138,11 +145,12 @@ def main(argv: list[str] | None = None) -> int:
         base = s.settings
         for name, text in tests.items():
             st = dataclasses.replace(base, **parse_overrides(text))
-            r = bench(setup, state, name, st, steps)
+            n = steps_for.get(name, steps)
+            r = bench(setup, state, name, st, n)
             r["level"] = level
             rows.append(r)
             print(f"  {name}: {r['sub_mean']:.1f} sub-it./step (max {r['sub_max']}), "
-                  f"converged {r['conv']}/{steps}, {r['s_step']:.3g} s/step, "
+                  f"converged {r['conv']}/{n}, {r['s_step']:.3g} s/step, "
                   f"{r['cell_its']:.3g} cell pseudo-it./s, {r['beat']:.0f} s per beat, "
                   f"load {r['load']}", flush=True)
     print()
@@ -154,9 +162,11 @@ def main(argv: list[str] | None = None) -> int:
         ref = next((q for q in rows if q["level"] == r["level"] and q["test"] == a.reference),
                    None)
         if ref is not None and ref is not r:
-            d = c.mean(axis=0) - ref["coef"].mean(axis=0)
-            line += (f"; against {a.reference}: means {d[0]:+.5f} {d[1]:+.5f} {d[2]:+.5f}, "
-                     f"largest |C_V - ref| {np.max(np.abs(c[:, 0] - ref['coef'][:, 0])):.5f}")
+            n = min(len(c), len(ref["coef"]))  # the steps both ran
+            d = c[:n].mean(axis=0) - ref["coef"][:n].mean(axis=0)
+            line += (f"; against {a.reference} over {n} steps: means {d[0]:+.5f} {d[1]:+.5f} "
+                     f"{d[2]:+.5f}, largest |C_V - ref| "
+                     f"{np.max(np.abs(c[:n, 0] - ref['coef'][:n, 0])):.5f}")
         print(line)
     return 0
 
