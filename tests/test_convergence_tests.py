@@ -489,7 +489,7 @@ def test_the_converged_case_changes_only_the_iteration(repo_root):
     base = load_case(repo_root / "cases" / "hoverfly.toml")
     conv = load_case(repo_root / "cases" / "hoverfly-converged.toml")
     st = SolverSettings.from_case(conv)
-    assert (st.multigrid_levels, st.mg_pre, st.mg_post, st.sheet_lines) == (5, 2, 2, True)
+    assert (st.multigrid_levels, st.mg_pre, st.mg_post, st.sheet_lines) == (5, 1, 2, True)
     assert (st.mg_cycles, st.omega, st.omega_span, st.sweep_region) == (3, 0.8, 0.0, "all")
     assert (st.beta, st.beta_pseudo, st.beta_tau) == (10.0, 14.0, 14.0)
     assert (st.relaxation, st.sheet_rows, st.line_refactor) == ("iline", 3, 0)
@@ -500,7 +500,8 @@ def test_the_converged_case_changes_only_the_iteration(repo_root):
         assert conv.tables.get(table) == base.tables.get(table), table
     changed = {k for k in set(base["cfd"]) | set(conv["cfd"])
                if base["cfd"].get(k) != conv["cfd"].get(k)}
-    assert changed == {"multigrid_levels", "mg_pre", "mg_post", "sheet_lines", "residual_drop",
+    # mg_pre = 1 is the default, written out in the case for the reader
+    assert changed == {"multigrid_levels", "mg_post", "sheet_lines", "residual_drop",
                        "max_subiterations", "drop_reference_steps", "divergence_region",
                        "sheet_rows", "relaxation", "mg_cycles", "omega", "beta_pseudo"}
 
@@ -512,8 +513,9 @@ def test_the_converged_case_starts_from_rest(repo_root, monkeypatch):
     (and paper).  In the first steps from rest the lines are factored at
     every sweep while the residual is above a tenth of the step's first,
     later once a cycle while it is (docs/solver.md): the step converges.
-    (With the case's beta_pseudo = 14 that first step converges without
-    these as well; with β_τ = β it diverges, which is what is shown.)"""
+    (With the case's beta_pseudo = 14, or its V(1,2) cycles, that first
+    step converges without these as well; with β_τ = β and V(2,2) it
+    diverges, which is what is shown.)"""
     from flapcfd.case import load_case
     from flapcfd.solver import flow
     from flapcfd.solver.run import make_setup
@@ -526,6 +528,6 @@ def test_the_converged_case_starts_from_rest(repo_root, monkeypatch):
     s.load_state(rest)
     monkeypatch.setattr(flow, "REST_STEPS", 0)
     monkeypatch.setattr(flow, "REFACTOR_ABOVE", math.inf)
-    s.settings = dataclasses.replace(s.settings, beta_pseudo=0.0)
+    s.settings = dataclasses.replace(s.settings, beta_pseudo=0.0, mg_pre=2)
     with pytest.raises(flow.SolverDivergence):
         s.step()
