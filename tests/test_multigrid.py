@@ -233,7 +233,8 @@ def test_coarse_levels_follow_a_changed_motion(tiny, hoverfly_case):
     np.testing.assert_allclose(c._V, V)
 
 
-#: the smoother and cycle of cases/hoverfly-converged.toml on the smoke levels
+#: the smoother of cases/hoverfly-converged.toml on the smoke levels, with
+#: V(2,2) cycles (the case's before its V(1,2))
 _SMOOTHER = dict(relaxation="iline", sheet_lines=True, sheet_rows=3, multigrid_levels=3,
                  mg_pre=2, mg_post=2)
 
@@ -292,7 +293,7 @@ def test_omega_span_is_refused_where_it_does_not_apply(settings, match):
         SolverSettings(**settings)
 
 
-#: the smoother and cycle of cases/hoverfly-converged.toml, with the sweeps
+#: the smoother of cases/hoverfly-converged.toml (V(2,2) cycles), with the sweeps
 #: after one cycle and a near region that leaves rows out on smoke
 _LOCAL = dict(_SMOOTHER, mg_cycles=1, divergence_region="near", divergence_distance=0.3)
 
