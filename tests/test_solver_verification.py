@@ -109,13 +109,13 @@ def _random_wing_solver(oh_grid, motion, seed):
 
 
 def _line_pivots(s, wslot, dblk):
-    """The i-line pivots of ``s``'s current iterate (kernels.iline_factor)."""
+    """The i-line pivots and back-substitution blocks of ``s``'s current
+    iterate (kernels.iline_factor)."""
     ni, nj, nk = s.shape
-    minv = np.zeros((ni, nj, nk, 4, 4))
+    minv, c = np.zeros((ni, nj, nk, 4, 4)), np.zeros((ni, nj, nk, 4, 4))
     kn.iline_factor(s._q, s._diag, wslot, dblk, s._S[0], s._W[0], s._lam[0], s.settings.beta,
-                    minv, np.zeros((nj, nk, 4, 4)), np.zeros((nj, 4, 4)), np.zeros((nj, 4, 4)),
-                    np.zeros((nj, 4, 8)))
-    return minv
+                    minv, c, np.zeros((nj, 4, 4)), np.zeros((nj, 4, 4)), np.zeros((nj, 4, 8)))
+    return minv, c
 
 
 def _model_offdiag(qc, S, w, lam, beta):
@@ -692,12 +692,12 @@ def test_iline_pivots_solve_the_line_systems_exactly(oh_grid, hoverfly_motion):
     kn.wall_block_matrix(s._q, s._diag, *s._lam, *s._S, *s._W, s._slot_cell, s._wf_slot,
                          s._wf_face, s._wf_dn, beta, s.nu, s._dblk)
     ni, nj, nk = s.shape
-    minv = _line_pivots(s, s._wslot, s._dblk)
+    minv, c = _line_pivots(s, s._wslot, s._dblk)
     for rows in (ni, ni - 3):
-        _check_line_solves(s, minv, rows)
+        _check_line_solves(s, minv, c, rows)
 
 
-def _check_line_solves(s, minv, rows):
+def _check_line_solves(s, minv, c, rows):
     beta = s.settings.beta
     ni, nj, nk = s.shape
     P = kn.PAD
@@ -706,8 +706,9 @@ def _check_line_solves(s, minv, rows):
     Sj, Sk = np.zeros_like(s._S[1]), np.zeros_like(s._S[2])
     Wj, Wk = np.zeros_like(s._W[1]), np.zeros_like(s._W[2])
     lj, lk = np.zeros_like(s._lam[1]), np.zeros_like(s._lam[2])
-    kn.iline_sweeps(s._q, s._res, minv, s._sides[0].codes, 0, 0, s._S[0], Sj, Sk, s._W[0], Wj,
-                    Wk, s._lam[0], lj, lk, beta, dq, np.zeros((ni, nj, nk, 4)), 3, rows)
+    kn.iline_sweeps(s._q, s._res, minv, c, s._sides[0].codes, 0, 0, s._S[0], Sj, Sk, s._W[0],
+                    Wj, Wk, s._lam[0], lj, lk, beta, dq, np.zeros((ni, nj, nk, 4)),
+                    np.zeros((ni, nj, nk, 4)), 3, rows)
     assert (dq[P + rows:-P, P:-P, P:-P] == 7.0).all()
     q = s._q[P:-P, P:-P, P:-P]
     Si, Wi, li = s._S[0], s._W[0], s._lam[0]
@@ -737,14 +738,28 @@ def _check_line_solves(s, minv, rows):
     assert checked_wall
 
 
+def _iline_sweep(s, minv, c, cut, chunks, rows=None):
+    """Δq of one kernels.iline_sweeps pass from Δq = 0 (the cut and
+    periodic couplings on if ``cut``)."""
+    ni, nj, nk = s.shape
+    dq = np.zeros_like(s._dq)
+    kn.iline_sweeps(s._q, s._res, minv, c, s._sides[0].codes, int(cut),
+                    s._j_periodic * int(cut), *s._S, *s._W, *s._lam, s.settings.beta, dq,
+                    np.zeros((ni, nj, nk, 4)), np.zeros((ni, nj, nk, 4)), chunks, rows or ni)
+    return dq
+
+
 def test_iline_sweep_is_the_plane_gauss_seidel_with_jacobi_k_coupling(oh_grid, hoverfly_motion):
-    """One i-line sweep (the cut and periodic couplings off) against sparse
-    matrices built in numpy: with the linearised operator split into the
-    line blocks D̃ (diagonal, wall blocks, i couplings), the couplings to
-    the planes j − 1 (L) and j + 1 (U) and to the lines k ± 1 (K), the
-    forward pass is Δq* = (D̃ + L)⁻¹(−R*) and the backward one solves
-    (D̃ + U) Δq = D̃ Δq* − K Δq*; the result is the same bit for bit for any
-    number of chunks of a plane's lines."""
+    """One i-line sweep against sparse matrices built in numpy: with the
+    linearised operator split into the line blocks D̃ (diagonal, wall
+    blocks, i couplings), the couplings to the planes the forward pass has
+    swept before plane j (L: j − 1; with the cut and periodic couplings on,
+    also the periodic plane 0 at j = nj − 1 and the mirror plane nj − 1 − j
+    across the cut when 2j ≥ nj), those the backward pass has swept before
+    it (U: j + 1, the periodic plane nj − 1 at j = 0, the mirror when 2j <
+    nj) and the lines k ± 1 (K), the forward pass is Δq* = (D̃ + L)⁻¹(−R*)
+    and the backward one solves (D̃ + U) Δq = D̃ Δq* − K Δq*; the result is
+    the same bit for bit for any number of chunks of a plane's lines."""
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
@@ -752,63 +767,73 @@ def test_iline_sweep_is_the_plane_gauss_seidel_with_jacobi_k_coupling(oh_grid, h
     beta = s.settings.beta
     wslot, dblk = s._blocks(invert=False)
     ni, nj, nk = s.shape
-    minv = _line_pivots(s, wslot, dblk)
-    out = []
-    for chunks in (1, 3):
-        dq = np.zeros_like(s._dq)
-        kn.iline_sweeps(s._q, s._res, minv, s._sides[0].codes, 0, 0, *s._S, *s._W, *s._lam,
-                        beta, dq, np.zeros((ni, nj, nk, 4)), chunks, ni)
-        out.append(dq)
-    assert np.array_equal(out[0], out[1])
+    minv, c = _line_pivots(s, wslot, dblk)
+    plain = [_iline_sweep(s, minv, c, False, chunks) for chunks in (1, 3)]
+    assert np.array_equal(plain[0], plain[1])
     # with the cut mirror and the periodic neighbour the chunks still sweep
     # on their own (both couple lines of the same k)
-    cut = []
-    for chunks in (1, 2, 5):
-        dq = np.zeros_like(s._dq)
-        kn.iline_sweeps(s._q, s._res, minv, s._sides[0].codes, 1, s._j_periodic, *s._S, *s._W,
-                        *s._lam, beta, dq, np.zeros((ni, nj, nk, 4)), chunks, ni)
-        cut.append(dq)
-    assert s._j_periodic and (s._sides[0].codes == kn.CUT).any()
-    assert not np.array_equal(cut[0], out[0])
+    cut = [_iline_sweep(s, minv, c, True, chunks) for chunks in (1, 2, 5)]
+    codes = s._sides[0].codes
+    assert s._j_periodic and (codes == kn.CUT).any()
+    assert not np.array_equal(cut[0], plain[0])
     assert np.array_equal(cut[0], cut[1]) and np.array_equal(cut[0], cut[2])
     P = kn.PAD
-    got = out[0][P:-P, P:-P, P:-P].reshape(-1)
     q = s._q[P:-P, P:-P, P:-P]
 
     def blk(qc, S, w, lam):
         return _model_offdiag(qc, S, w, lam, beta)
 
     n = ni * nj * nk
-    parts = {name: sp.lil_matrix((4 * n, 4 * n)) for name in ("D", "L", "U", "K")}
     idx = np.arange(n).reshape(ni, nj, nk)
     S, W, lam = s._S, s._W, s._lam
-    for i in range(ni):
-        for j in range(nj):
-            for k in range(nk):
-                r = 4 * idx[i, j, k]
-                d = s._diag[i, j, k]
-                diag = (dblk[wslot[i, j, k]] if wslot[i, j, k] >= 0
-                        else np.diag([d[0], d[1], d[1], d[1]]))
-                parts["D"][r:r + 4, r:r + 4] = diag
-                for ax, name_lo, name_hi in ((0, "D", "D"), (1, "L", "U"), (2, "K", "K")):
-                    lo = [i, j, k]
-                    lo[ax] -= 1
-                    hi = [i, j, k]
-                    hi[ax] += 1
-                    face = (i, j, k)
-                    face_hi = tuple(hi)
-                    if lo[ax] >= 0:
-                        c = 4 * idx[tuple(lo)]
-                        parts[name_lo][r:r + 4, c:c + 4] = blk(q[tuple(lo)], -S[ax][face],
-                                                               -W[ax][face], lam[ax][face])
-                    if hi[ax] < s.shape[ax]:
-                        c = 4 * idx[face_hi]
-                        parts[name_hi][r:r + 4, c:c + 4] = blk(q[face_hi], S[ax][face_hi],
-                                                               W[ax][face_hi], lam[ax][face_hi])
-    D, L, U, K = (parts[m].tocsc() for m in ("D", "L", "U", "K"))
-    star = spla.spsolve(D + L, -s._res.reshape(-1))
-    ref = spla.spsolve(D + U, D @ star - K @ star)
-    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+    for with_cut, dq in ((False, plain[0]), (True, cut[0])):
+        parts = {name: sp.lil_matrix((4 * n, 4 * n)) for name in ("D", "L", "U", "K")}
+        for i in range(ni):
+            for j in range(nj):
+                for k in range(nk):
+                    r = 4 * idx[i, j, k]
+                    d = s._diag[i, j, k]
+                    diag = (dblk[wslot[i, j, k]] if wslot[i, j, k] >= 0
+                            else np.diag([d[0], d[1], d[1], d[1]]))
+                    parts["D"][r:r + 4, r:r + 4] = diag
+                    for ax, name_lo, name_hi in ((0, "D", "D"), (1, "L", "U"), (2, "K", "K")):
+                        lo = [i, j, k]
+                        lo[ax] -= 1
+                        hi = [i, j, k]
+                        hi[ax] += 1
+                        face = (i, j, k)
+                        face_hi = tuple(hi)
+                        if lo[ax] >= 0:
+                            col = 4 * idx[tuple(lo)]
+                            parts[name_lo][r:r + 4, col:col + 4] = blk(
+                                q[tuple(lo)], -S[ax][face], -W[ax][face], lam[ax][face])
+                        if hi[ax] < s.shape[ax]:
+                            col = 4 * idx[face_hi]
+                            parts[name_hi][r:r + 4, col:col + 4] = blk(
+                                q[face_hi], S[ax][face_hi], W[ax][face_hi], lam[ax][face_hi])
+                    if not with_cut:
+                        continue
+                    # the ghosts hold the periodic and mirror neighbours' q
+                    if j == nj - 1:
+                        col = 4 * idx[i, 0, k]
+                        parts["L"][r:r + 4, col:col + 4] += blk(
+                            s._q[P + i, P + nj, P + k], S[1][i, nj, k], W[1][i, nj, k],
+                            lam[1][i, nj, k])
+                    if j == 0:
+                        col = 4 * idx[i, nj - 1, k]
+                        parts["U"][r:r + 4, col:col + 4] += blk(
+                            s._q[P + i, P - 1, P + k], -S[1][i, 0, k], -W[1][i, 0, k],
+                            lam[1][i, 0, k])
+                    if i == 0 and codes[j, k] == kn.CUT:
+                        col = 4 * idx[0, nj - 1 - j, k]
+                        parts["L" if 2 * j >= nj else "U"][r:r + 4, col:col + 4] += blk(
+                            s._q[P - 1, P + j, P + k], -S[0][0, j, k], -W[0][0, j, k],
+                            lam[0][0, j, k])
+        D, L, U, K = (parts[m].tocsc() for m in ("D", "L", "U", "K"))
+        star = spla.spsolve(D + L, -s._res.reshape(-1))
+        ref = spla.spsolve(D + U, D @ star - K @ star)
+        got = dq[P:-P, P:-P, P:-P].reshape(-1)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
 
 
 @pytest.mark.parametrize("relaxation", ["iline", "gmres"])

@@ -14,8 +14,12 @@ block-tridiagonal system in i,
 L_i = ½A(q_{i−1}; −S_i, −W_i) − λ_i I, U_i = ½A(q_{i+1}; S_{i+1}, W_{i+1})
 − λ_{i+1} I, solved exactly by the block Thomas algorithm (4×4 blocks,
 Gauss–Jordan inversion of the pivots, :func:`iline_factor`, once per
-physical step or every few sweeps; the sweeps apply L_i and U_i
-matrix-free).  The j and k neighbours enter the right-hand side: a
+physical step or every few sweeps, which also stores C_i = Minv_i U_i;
+the sweeps apply L_i matrix-free at the current iterate and back-substitute
+with the stored C_i, so between factorisations the i coupling of the
+lines is partly the factorisation's iterate's: the line solve is exact at
+that iterate, an approximation after it, as the pivots already were).
+The j and k neighbours enter the right-hand side: a
 symmetric line Gauss–Seidel over the j planes (forward j = 0 … nj − 1,
 then backward, from Δq = 0), the line relaxation of INS3D (Rogers & Kwak)
 with the lines of one plane independent of each other — the k coupling,
@@ -81,14 +85,14 @@ def _offdiag_block(q, I, J, K, sx, sy, sz, w, lam, beta, out):
 
 
 @kernel(parallel=True)
-def iline_factor(q, diag, wslot, wblk, Si, Wi, lam_i, beta, Minv, Cw, M, B, W8):
+def iline_factor(q, diag, wslot, wblk, Si, Wi, lam_i, beta, Minv, C, M, B, W8):
     """Factor the i-line block-tridiagonal operators: the inverse pivots
 
-        Minv_i = (D_i − L_i Minv_{i−1} U_{i−1})⁻¹
+        Minv_i = (D_i − L_i C_{i−1})⁻¹,   C_i = Minv_i U_i,
 
-    of every cell, (ni, nj, nk, 4, 4), for :func:`iline_sweeps`.
-    Work: Cw (nj, nk, 4, 4) (Minv_{i−1} U_{i−1} of the previous row),
-    M, B (nj, 4, 4), W8 (nj, 4, 8)."""
+    of every cell, both (ni, nj, nk, 4, 4), for :func:`iline_sweeps` (its
+    back substitution Δq_i −= C_i Δq_{i+1}; C of the last row is not
+    written).  Work: M, B (nj, 4, 4), W8 (nj, 4, 8)."""
     ni, nj, nk = diag.shape[0], diag.shape[1], diag.shape[2]
     for j in prange(nj):
         J = j + PAD
@@ -118,7 +122,7 @@ def iline_factor(q, diag, wslot, wblk, Si, Wi, lam_i, beta, Minv, Cw, M, B, W8):
                         for c in range(4):
                             acc = Mj[a, c]
                             for m in range(4):
-                                acc -= Bj[a, m] * Cw[j, k, m, c]
+                                acc -= Bj[a, m] * C[i - 1, j, k, m, c]
                             Mj[a, c] = acc
                 _invert4(Mj, Wj8)
                 for a in range(4):
@@ -133,17 +137,18 @@ def iline_factor(q, diag, wslot, wblk, Si, Wi, lam_i, beta, Minv, Cw, M, B, W8):
                             acc = 0.0
                             for m in range(4):
                                 acc += Mj[a, m] * Bj[m, c]
-                            Cw[j, k, a, c] = acc
+                            C[i, j, k, a, c] = acc
 
 
 @kernel(inline="always")
-def _plane_rhs(q, res, dq, dqf, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, i, j, k,
-               fwd, cut0, cut_implicit, j_periodic):
-    """−R*_c − the explicit neighbours of :func:`iline_sweeps`: forward, the
-    plane j − 1 (and the mirror across the cut when its plane came
-    earlier); backward, the planes j ± 1 with their latest Δq, the lines
-    k ± 1 with their forward Δq (``dqf``), the mirror."""
-    nj, nk = res.shape[1], res.shape[2]
+def _forward_rhs(q, res, dq, Si, Sj, Wi, Wj, lam_i, lam_j, beta, i, j, k, cut0, cut_implicit,
+                 j_periodic):
+    """−R*_c − the neighbours of the planes before j in the forward pass:
+    the plane j − 1, the periodic neighbour (plane 0, at j = nj − 1), the
+    mirror across the cut (plane nj − 1 − j, when 2j ≥ nj).  None of them
+    changes before the backward pass reaches plane j, so the backward pass
+    takes this part as it is (:func:`iline_sweeps`)."""
+    nj = res.shape[1]
     I, J, K = i + PAD, j + PAD, k + PAD
     o0 = o1 = o2 = o3 = 0.0
     if j > 0:
@@ -153,47 +158,14 @@ def _plane_rhs(q, res, dq, dqf, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, bet
         o1 += a[1]
         o2 += a[2]
         o3 += a[3]
-    elif j_periodic and not fwd:
-        a = _od(q, dq, I, J - 1, K, I, nj - 1 + PAD, K, -Sj[i, 0, k, 0], -Sj[i, 0, k, 1],
-                -Sj[i, 0, k, 2], -Wj[i, 0, k], lam_j[i, 0, k], beta)
-        o0 += a[0]
-        o1 += a[1]
-        o2 += a[2]
-        o3 += a[3]
-    if j < nj - 1:
-        if not fwd:
-            a = _od(q, dq, I, J + 1, K, I, J + 1, K, Sj[i, j + 1, k, 0], Sj[i, j + 1, k, 1],
-                    Sj[i, j + 1, k, 2], Wj[i, j + 1, k], lam_j[i, j + 1, k], beta)
-            o0 += a[0]
-            o1 += a[1]
-            o2 += a[2]
-            o3 += a[3]
-    elif j_periodic:
+    if j == nj - 1 and j_periodic:
         a = _od(q, dq, I, J + 1, K, I, PAD, K, Sj[i, nj, k, 0], Sj[i, nj, k, 1],
                 Sj[i, nj, k, 2], Wj[i, nj, k], lam_j[i, nj, k], beta)
         o0 += a[0]
         o1 += a[1]
         o2 += a[2]
         o3 += a[3]
-    if not fwd:
-        if k > 0:
-            a = _od_v(q, I, J, K - 1, dqf[i, j, k - 1, 0], dqf[i, j, k - 1, 1],
-                      dqf[i, j, k - 1, 2], dqf[i, j, k - 1, 3], -Sk[i, j, k, 0], -Sk[i, j, k, 1],
-                      -Sk[i, j, k, 2], -Wk[i, j, k], lam_k[i, j, k], beta)
-            o0 += a[0]
-            o1 += a[1]
-            o2 += a[2]
-            o3 += a[3]
-        if k < nk - 1:
-            a = _od_v(q, I, J, K + 1, dqf[i, j, k + 1, 0], dqf[i, j, k + 1, 1],
-                      dqf[i, j, k + 1, 2], dqf[i, j, k + 1, 3], Sk[i, j, k + 1, 0],
-                      Sk[i, j, k + 1, 1], Sk[i, j, k + 1, 2], Wk[i, j, k + 1],
-                      lam_k[i, j, k + 1], beta)
-            o0 += a[0]
-            o1 += a[1]
-            o2 += a[2]
-            o3 += a[3]
-    if cut_implicit and i == 0 and cut0[j, k] == CUT and (not fwd or 2 * j >= nj):
+    if cut_implicit and i == 0 and cut0[j, k] == CUT and 2 * j >= nj:
         a = _od(q, dq, PAD - 1, J, K, PAD, nj - 1 - j + PAD, K, -Si[0, j, k, 0],
                 -Si[0, j, k, 1], -Si[0, j, k, 2], -Wi[0, j, k], lam_i[0, j, k], beta)
         o0 += a[0]
@@ -205,19 +177,83 @@ def _plane_rhs(q, res, dq, dqf, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, bet
 
 
 @kernel(inline="always")
-def _chunk_lines(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
-                 lam_j, lam_k, beta, dq, dqf, j, fwd, ka, kb, rows):
+def _backward_terms(q, dq, dqf, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, beta, i, j, k,
+                    cut0, cut_implicit, j_periodic):
+    """The neighbours the backward pass adds to :func:`_forward_rhs`: the
+    plane j + 1 and the periodic plane nj − 1 (at j = 0) with their latest
+    Δq, the lines k ± 1 with their forward Δq (``dqf``), the mirror across
+    the cut when 2j < nj (its plane already swept backwards)."""
+    nj, nk = dqf.shape[1], dqf.shape[2]
+    I, J, K = i + PAD, j + PAD, k + PAD
+    o0 = o1 = o2 = o3 = 0.0
+    if j < nj - 1:
+        a = _od(q, dq, I, J + 1, K, I, J + 1, K, Sj[i, j + 1, k, 0], Sj[i, j + 1, k, 1],
+                Sj[i, j + 1, k, 2], Wj[i, j + 1, k], lam_j[i, j + 1, k], beta)
+        o0 += a[0]
+        o1 += a[1]
+        o2 += a[2]
+        o3 += a[3]
+    if j == 0 and j_periodic:
+        a = _od(q, dq, I, J - 1, K, I, nj - 1 + PAD, K, -Sj[i, 0, k, 0], -Sj[i, 0, k, 1],
+                -Sj[i, 0, k, 2], -Wj[i, 0, k], lam_j[i, 0, k], beta)
+        o0 += a[0]
+        o1 += a[1]
+        o2 += a[2]
+        o3 += a[3]
+    if k > 0:
+        a = _od_v(q, I, J, K - 1, dqf[i, j, k - 1, 0], dqf[i, j, k - 1, 1],
+                  dqf[i, j, k - 1, 2], dqf[i, j, k - 1, 3], -Sk[i, j, k, 0], -Sk[i, j, k, 1],
+                  -Sk[i, j, k, 2], -Wk[i, j, k], lam_k[i, j, k], beta)
+        o0 += a[0]
+        o1 += a[1]
+        o2 += a[2]
+        o3 += a[3]
+    if k < nk - 1:
+        a = _od_v(q, I, J, K + 1, dqf[i, j, k + 1, 0], dqf[i, j, k + 1, 1],
+                  dqf[i, j, k + 1, 2], dqf[i, j, k + 1, 3], Sk[i, j, k + 1, 0],
+                  Sk[i, j, k + 1, 1], Sk[i, j, k + 1, 2], Wk[i, j, k + 1],
+                  lam_k[i, j, k + 1], beta)
+        o0 += a[0]
+        o1 += a[1]
+        o2 += a[2]
+        o3 += a[3]
+    if cut_implicit and i == 0 and cut0[j, k] == CUT and 2 * j < nj:
+        a = _od(q, dq, PAD - 1, J, K, PAD, nj - 1 - j + PAD, K, -Si[0, j, k, 0],
+                -Si[0, j, k, 1], -Si[0, j, k, 2], -Wi[0, j, k], lam_i[0, j, k], beta)
+        o0 += a[0]
+        o1 += a[1]
+        o2 += a[2]
+        o3 += a[3]
+    return o0, o1, o2, o3
+
+
+@kernel(inline="always")
+def _chunk_lines(q, res, Minv, C, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
+                 lam_i, lam_j, lam_k, beta, dq, dqf, bf, j, fwd, ka, kb, rows):
     """The i lines k = ka … kb − 1 of plane j, rows 0 … rows − 1, solved
     exactly (i outermost, so that the lines' cells are read
-    k-contiguously)."""
+    k-contiguously).  Forward: the right-hand side of
+    :func:`_forward_rhs`, kept in ``bf``, and the forward Δq kept in
+    ``dqf``; backward: ``bf`` less :func:`_backward_terms`."""
     J = j + PAD
     for i in range(rows):
         I = i + PAD
         for k in range(ka, kb):
             K = k + PAD
-            b0, b1, b2, b3 = _plane_rhs(q, res, dq, dqf, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
-                                        lam_j, lam_k, beta, i, j, k, fwd, cut0,
-                                        cut_implicit, j_periodic)
+            if fwd:
+                b0, b1, b2, b3 = _forward_rhs(q, res, dq, Si, Sj, Wi, Wj, lam_i, lam_j, beta,
+                                              i, j, k, cut0, cut_implicit, j_periodic)
+                bf[i, j, k, 0] = b0
+                bf[i, j, k, 1] = b1
+                bf[i, j, k, 2] = b2
+                bf[i, j, k, 3] = b3
+            else:
+                o = _backward_terms(q, dq, dqf, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k,
+                                    beta, i, j, k, cut0, cut_implicit, j_periodic)
+                b0 = bf[i, j, k, 0] - o[0]
+                b1 = bf[i, j, k, 1] - o[1]
+                b2 = bf[i, j, k, 2] - o[2]
+                b3 = bf[i, j, k, 3] - o[3]
             if i > 0:
                 a = _od(q, dq, I - 1, J, K, I - 1, J, K, -Si[i, j, k, 0], -Si[i, j, k, 1],
                         -Si[i, j, k, 2], -Wi[i, j, k], lam_i[i, j, k], beta)
@@ -228,25 +264,33 @@ def _chunk_lines(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, W
             for c in range(4):
                 dq[I, J, K, c] = (Minv[i, j, k, c, 0] * b0 + Minv[i, j, k, c, 1] * b1
                                   + Minv[i, j, k, c, 2] * b2 + Minv[i, j, k, c, 3] * b3)
+    if fwd:
+        for k in range(ka, kb):
+            for c in range(4):
+                dqf[rows - 1, j, k, c] = dq[rows - 1 + PAD, J, k + PAD, c]
     for i in range(rows - 2, -1, -1):
         I = i + PAD
         for k in range(ka, kb):
             K = k + PAD
-            a = _od(q, dq, I + 1, J, K, I + 1, J, K, Si[i + 1, j, k, 0], Si[i + 1, j, k, 1],
-                    Si[i + 1, j, k, 2], Wi[i + 1, j, k], lam_i[i + 1, j, k], beta)
+            d0, d1, d2, d3 = dq[I + 1, J, K, 0], dq[I + 1, J, K, 1], dq[I + 1, J, K, 2], \
+                dq[I + 1, J, K, 3]
             for c in range(4):
-                dq[I, J, K, c] -= (Minv[i, j, k, c, 0] * a[0] + Minv[i, j, k, c, 1] * a[1]
-                                   + Minv[i, j, k, c, 2] * a[2] + Minv[i, j, k, c, 3] * a[3])
+                v = dq[I, J, K, c] - (C[i, j, k, c, 0] * d0 + C[i, j, k, c, 1] * d1
+                                      + C[i, j, k, c, 2] * d2 + C[i, j, k, c, 3] * d3)
+                dq[I, J, K, c] = v
+                if fwd:
+                    dqf[i, j, k, c] = v
 
 
 @kernel(parallel=True)
-def iline_sweeps(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
-                 lam_j, lam_k, beta, dq, dqf, nchunks, rows):
+def iline_sweeps(q, res, Minv, C, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
+                 lam_j, lam_k, beta, dq, dqf, bf, nchunks, rows):
     """Δq (padded, ghosts must be zero) from one forward and one backward
     line Gauss–Seidel pass over the j planes, the i lines solved exactly
-    (pivots ``Minv`` from :func:`iline_factor`), the lines of a plane
-    independent of each other (the k coupling Jacobi: dropped in the
-    forward pass, from the forward Δq in the backward one).
+    (pivots ``Minv`` and back-substitution blocks ``C`` from
+    :func:`iline_factor`), the lines of a plane independent of each other
+    (the k coupling Jacobi: dropped in the forward pass, from the forward
+    Δq in the backward one).
 
     The k range is cut into ``nchunks`` chunks, and each chunk's lines go
     through all the planes on their own: in the forward pass a line couples
@@ -254,7 +298,10 @@ def iline_sweeps(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, W
     the periodic neighbour), and in the backward pass the k ± 1 lines enter
     with their forward Δq, kept in ``dqf`` (ni, nj, nk, 4).  So a sweep is
     two parallel regions, not one or two per plane.  The result depends on
-    neither ``nchunks`` nor the number of threads.
+    neither ``nchunks`` nor the number of threads.  The couplings of the
+    forward right-hand side have not changed when the backward pass comes
+    to their plane, so that part is kept in ``bf`` (ni, nj, nk, 4) and not
+    evaluated twice.
 
     ``rows`` < ni: the lines cut after row ``rows`` − 1, Δq = 0 beyond (the
     pivots of the whole lines are those of the cut ones: the elimination
@@ -263,17 +310,13 @@ def iline_sweeps(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, W
     for ch in prange(nchunks):
         ka, kb = ch * nk // nchunks, (ch + 1) * nk // nchunks
         for j in range(nj):
-            _chunk_lines(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
-                         lam_i, lam_j, lam_k, beta, dq, dqf, j, True, ka, kb, rows)
-            for i in range(rows):
-                for k in range(ka, kb):
-                    for c in range(4):
-                        dqf[i, j, k, c] = dq[i + PAD, j + PAD, k + PAD, c]
+            _chunk_lines(q, res, Minv, C, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj,
+                         Wk, lam_i, lam_j, lam_k, beta, dq, dqf, bf, j, True, ka, kb, rows)
     for ch in prange(nchunks):
         ka, kb = ch * nk // nchunks, (ch + 1) * nk // nchunks
         for j in range(nj - 1, -1, -1):
-            _chunk_lines(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
-                         lam_i, lam_j, lam_k, beta, dq, dqf, j, False, ka, kb, rows)
+            _chunk_lines(q, res, Minv, C, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj,
+                         Wk, lam_i, lam_j, lam_k, beta, dq, dqf, bf, j, False, ka, kb, rows)
 
 
 @kernel

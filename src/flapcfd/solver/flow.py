@@ -792,6 +792,7 @@ class FlowSolver:
         self._nwall_cells = len(cells)
         self._line_work: tuple[Array, ...] | None = None  # made on first i-line sweep
         self._line_minv: Array | None = None
+        self._line_c: Array | None = None  # the lines' back-substitution blocks Minv U
         self._line_age = -1  # sweeps since the line factorisation (−1: none this step)
         self._line_eager = False  # factor the lines at every sweep (early steps from rest)
 
@@ -1167,21 +1168,23 @@ class FlowSolver:
         if self._line_work is None:
             ni, nj, nk = self.shape
             self._line_minv = np.zeros((ni, nj, nk, 4, 4))
-            self._line_work = (np.zeros((nj, nk, 4, 4)), np.zeros((nj, 4, 4)),
-                               np.zeros((nj, 4, 4)), np.zeros((nj, 4, 8)))
+            self._line_c = np.zeros((ni, nj, nk, 4, 4))
+            self._line_work = (np.zeros((nj, 4, 4)), np.zeros((nj, 4, 4)), np.zeros((nj, 4, 8)))
             self._line_forward = np.zeros((ni, nj, nk, 4))
+            self._line_rhs = np.zeros((ni, nj, nk, 4))
             self._line_age = -1
         if self._line_age < 0 or 0 < st.line_refactor <= self._line_age or self._line_eager:
             wslot, dblk = self._blocks(invert=False)
             kn.iline_factor(self._q, self._diag, wslot, dblk, self._S[0], self._W[0],
-                            self._lam[0], st.beta_tau, self._line_minv, *self._line_work)
+                            self._lam[0], st.beta_tau, self._line_minv, self._line_c,
+                            *self._line_work)
             self._line_age = 0
         self._line_age += 1
         kn.iline_sweeps(self._q, self._res if rhs is None else rhs, self._line_minv,
-                        self._sides[0].codes, int(st.implicit_cut),
+                        self._line_c, self._sides[0].codes, int(st.implicit_cut),
                         self._j_periodic * int(st.implicit_cut), *self._S, *self._W, *self._lam,
-                        st.beta_tau, self._dq, self._line_forward, numba.get_num_threads(),
-                        rows or self.shape[0])
+                        st.beta_tau, self._dq, self._line_forward, self._line_rhs,
+                        numba.get_num_threads(), rows or self.shape[0])
         if st.sheet_lines:
             self._sheet_relax(rhs)
         if update:
