@@ -490,7 +490,7 @@ def test_the_converged_case_changes_only_the_iteration(repo_root):
     conv = load_case(repo_root / "cases" / "hoverfly-converged.toml")
     st = SolverSettings.from_case(conv)
     assert (st.multigrid_levels, st.mg_pre, st.mg_post, st.sheet_lines) == (5, 1, 2, True)
-    assert (st.mg_cycles, st.omega, st.omega_span, st.sweep_region) == (3, 0.8, 0.0, "all")
+    assert (st.mg_cycles, st.omega, st.omega_span, st.sweep_region) == (3, 0.8, 0.0, "near")
     assert (st.beta, st.beta_pseudo, st.beta_tau) == (10.0, 14.0, 14.0)
     assert (st.relaxation, st.sheet_rows, st.line_refactor) == ("iline", 3, 0)
     assert (st.residual_drop, st.drop_reference_steps, st.divergence_region) == (1e-3, 96, "near")
@@ -503,7 +503,8 @@ def test_the_converged_case_changes_only_the_iteration(repo_root):
     # mg_pre = 1 is the default, written out in the case for the reader
     assert changed == {"multigrid_levels", "mg_post", "sheet_lines", "residual_drop",
                        "max_subiterations", "drop_reference_steps", "divergence_region",
-                       "sheet_rows", "relaxation", "mg_cycles", "omega", "beta_pseudo"}
+                       "sheet_rows", "relaxation", "mg_cycles", "omega", "beta_pseudo",
+                       "sweep_region"}
 
 
 def test_the_converged_case_starts_from_rest(repo_root, monkeypatch):
