@@ -112,7 +112,7 @@ def _line_pivots(s, wslot, dblk):
     """The i-line pivots and back-substitution blocks of ``s``'s current
     iterate (kernels.iline_factor)."""
     ni, nj, nk = s.shape
-    minv, c = np.zeros((ni, nj, nk, 4, 4)), np.zeros((ni, nj, nk, 4, 4))
+    minv, c = np.zeros((nj, ni, nk, 4, 4)), np.zeros((nj, ni, nk, 4, 4))
     kn.iline_factor(s._q, s._diag, wslot, dblk, s._S[0], s._W[0], s._lam[0], s.settings.beta,
                     minv, c, np.zeros((nj, 4, 4)), np.zeros((nj, 4, 4)), np.zeros((nj, 4, 8)))
     return minv, c

@@ -90,7 +90,8 @@ def iline_factor(q, diag, wslot, wblk, Si, Wi, lam_i, beta, Minv, C, M, B, W8):
 
         Minv_i = (D_i − L_i C_{i−1})⁻¹,   C_i = Minv_i U_i,
 
-    of every cell, both (ni, nj, nk, 4, 4), for :func:`iline_sweeps` (its
+    of every cell, both (nj, ni, nk, 4, 4) (plane-major: a sweep reads a
+    plane's blocks in one run of memory), for :func:`iline_sweeps` (its
     back substitution Δq_i −= C_i Δq_{i+1}; C of the last row is not
     written).  Work: M, B (nj, 4, 4), W8 (nj, 4, 8)."""
     ni, nj, nk = diag.shape[0], diag.shape[1], diag.shape[2]
@@ -122,12 +123,12 @@ def iline_factor(q, diag, wslot, wblk, Si, Wi, lam_i, beta, Minv, C, M, B, W8):
                         for c in range(4):
                             acc = Mj[a, c]
                             for m in range(4):
-                                acc -= Bj[a, m] * C[i - 1, j, k, m, c]
+                                acc -= Bj[a, m] * C[j, i - 1, k, m, c]
                             Mj[a, c] = acc
                 _invert4(Mj, Wj8)
                 for a in range(4):
                     for c in range(4):
-                        Minv[i, j, k, a, c] = Mj[a, c]
+                        Minv[j, i, k, a, c] = Mj[a, c]
                 if i < ni - 1:
                     _offdiag_block(q, I + 1, J, K, Si[i + 1, j, k, 0], Si[i + 1, j, k, 1],
                                    Si[i + 1, j, k, 2], Wi[i + 1, j, k], lam_i[i + 1, j, k],
@@ -137,7 +138,7 @@ def iline_factor(q, diag, wslot, wblk, Si, Wi, lam_i, beta, Minv, C, M, B, W8):
                             acc = 0.0
                             for m in range(4):
                                 acc += Mj[a, m] * Bj[m, c]
-                            C[i, j, k, a, c] = acc
+                            C[j, i, k, a, c] = acc
 
 
 @kernel(inline="always")
@@ -262,8 +263,8 @@ def _chunk_lines(q, res, Minv, C, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi
                 b2 -= a[2]
                 b3 -= a[3]
             for c in range(4):
-                dq[I, J, K, c] = (Minv[i, j, k, c, 0] * b0 + Minv[i, j, k, c, 1] * b1
-                                  + Minv[i, j, k, c, 2] * b2 + Minv[i, j, k, c, 3] * b3)
+                dq[I, J, K, c] = (Minv[j, i, k, c, 0] * b0 + Minv[j, i, k, c, 1] * b1
+                                  + Minv[j, i, k, c, 2] * b2 + Minv[j, i, k, c, 3] * b3)
     if fwd:
         for k in range(ka, kb):
             for c in range(4):
@@ -275,8 +276,8 @@ def _chunk_lines(q, res, Minv, C, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi
             d0, d1, d2, d3 = dq[I + 1, J, K, 0], dq[I + 1, J, K, 1], dq[I + 1, J, K, 2], \
                 dq[I + 1, J, K, 3]
             for c in range(4):
-                v = dq[I, J, K, c] - (C[i, j, k, c, 0] * d0 + C[i, j, k, c, 1] * d1
-                                      + C[i, j, k, c, 2] * d2 + C[i, j, k, c, 3] * d3)
+                v = dq[I, J, K, c] - (C[j, i, k, c, 0] * d0 + C[j, i, k, c, 1] * d1
+                                      + C[j, i, k, c, 2] * d2 + C[j, i, k, c, 3] * d3)
                 dq[I, J, K, c] = v
                 if fwd:
                     dqf[i, j, k, c] = v

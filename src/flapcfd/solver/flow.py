@@ -1167,8 +1167,8 @@ class FlowSolver:
         st = self.settings
         if self._line_work is None:
             ni, nj, nk = self.shape
-            self._line_minv = np.zeros((ni, nj, nk, 4, 4))
-            self._line_c = np.zeros((ni, nj, nk, 4, 4))
+            self._line_minv = np.zeros((nj, ni, nk, 4, 4))
+            self._line_c = np.zeros((nj, ni, nk, 4, 4))
             self._line_work = (np.zeros((nj, 4, 4)), np.zeros((nj, 4, 4)), np.zeros((nj, 4, 8)))
             self._line_forward = np.zeros((ni, nj, nk, 4))
             self._line_rhs = np.zeros((ni, nj, nk, 4))
