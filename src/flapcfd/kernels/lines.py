@@ -142,6 +142,16 @@ def iline_factor(q, diag, wslot, wblk, Si, Wi, lam_i, beta, Minv, C, M, B, W8):
 
 
 @kernel(inline="always")
+def _mirror_od(q, dq, Si, Wi, lam_i, beta, j, k):
+    """The coupling of the cut cell (0, j, k) to its mirror (0, nj − 1 − j, k)
+    across the i = 0 face, with the mirror's current Δq."""
+    nj = dq.shape[1] - 2 * PAD
+    return _od(q, dq, PAD - 1, j + PAD, k + PAD, PAD, nj - 1 - j + PAD, k + PAD,
+               -Si[0, j, k, 0], -Si[0, j, k, 1], -Si[0, j, k, 2], -Wi[0, j, k], lam_i[0, j, k],
+               beta)
+
+
+@kernel(inline="always")
 def _forward_rhs(q, res, dq, Si, Sj, Wi, Wj, lam_i, lam_j, beta, i, j, k, cut0, cut_implicit,
                  j_periodic):
     """−R*_c − the neighbours of the planes before j in the forward pass:
@@ -167,8 +177,7 @@ def _forward_rhs(q, res, dq, Si, Sj, Wi, Wj, lam_i, lam_j, beta, i, j, k, cut0, 
         o2 += a[2]
         o3 += a[3]
     if cut_implicit and i == 0 and cut0[j, k] == CUT and 2 * j >= nj:
-        a = _od(q, dq, PAD - 1, J, K, PAD, nj - 1 - j + PAD, K, -Si[0, j, k, 0],
-                -Si[0, j, k, 1], -Si[0, j, k, 2], -Wi[0, j, k], lam_i[0, j, k], beta)
+        a = _mirror_od(q, dq, Si, Wi, lam_i, beta, j, k)
         o0 += a[0]
         o1 += a[1]
         o2 += a[2]
@@ -219,8 +228,7 @@ def _backward_terms(q, dq, dqf, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, bet
         o2 += a[2]
         o3 += a[3]
     if cut_implicit and i == 0 and cut0[j, k] == CUT and 2 * j < nj:
-        a = _od(q, dq, PAD - 1, J, K, PAD, nj - 1 - j + PAD, K, -Si[0, j, k, 0],
-                -Si[0, j, k, 1], -Si[0, j, k, 2], -Wi[0, j, k], lam_i[0, j, k], beta)
+        a = _mirror_od(q, dq, Si, Wi, lam_i, beta, j, k)
         o0 += a[0]
         o1 += a[1]
         o2 += a[2]
