@@ -226,15 +226,17 @@ def _wall_cells(c: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
 _UNIT = ((0, 0, 0), (1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1))
 
 
-def _wall_stencil(c: dict[str, Any], extra: bool) -> list[tuple[Any, Any, Any]]:
+def _wall_stencil(c: dict[str, Any], extra: bool,
+                  viscous: bool | None = None) -> list[tuple[Any, Any, Any]]:
     """The records wall_pressure reads: the wall cell and its 6 face
-    neighbours (viscous: cell_laplacian) or the cells C1, C2 (not viscous);
-    with ``extra`` (xcg) also the ghosts G1, G2."""
+    neighbours (``viscous``, default the call's: cell_laplacian) or the
+    cells C1, C2 (not viscous); with ``extra`` (xcg) also the ghosts G1, G2."""
     i, j, k, g1, g2 = _wall_cells(c)
     axis = c["axis"]
     sgn = 1 if g1 < g2 else -1  # from the ghost side into the domain: -sgn
-    unit = _UNIT if c["viscous"] else ((0, 0, 0), tuple(-sgn if d == axis else 0
-                                                        for d in range(3)))
+    viscous = c["viscous"] if viscous is None else viscous
+    unit = _UNIT if viscous else ((0, 0, 0), tuple(-sgn if d == axis else 0
+                                                   for d in range(3)))
     out = [(i + u[0], j + u[1], k + u[2]) for u in unit]
     if extra:
         for g in (g1, g2):
@@ -250,7 +252,7 @@ def _wall_ghosts(c: dict[str, Any]) -> int:
 
 
 def _wall_faces(c: dict[str, Any], name: str) -> int:
-    """Face records of Si, Sj or Sk that the wall cells' Laplacians read."""
+    """Face records of Gi, Gj or Gk that the wall cells' Laplacians read."""
     i, j, k, _, _ = _wall_cells(c)
     i, j, k = i - P, j - P, k - P
     ax = "ijk".index(name[-1])
@@ -342,11 +344,11 @@ REGIONS: dict[str, Callable[[np.ndarray, dict[str, Any]], int]] = {
     # wall_pressure
     "wall cells and their 6 neighbours (C1, C2 if not viscous)": lambda a, c: _count(
         a.shape, _wall_stencil(c, False)) * _rec(a),
-    "wall cells' stencil and ghosts G1, G2": lambda a, c: _count(
-        a.shape, _wall_stencil(c, True)) * _rec(a),
+    "wall cells C1, C2 and ghosts G1, G2": lambda a, c: _count(
+        a.shape, _wall_stencil(c, True, viscous=False)) * _rec(a),
     "wall ghosts G1, G2": lambda a, c: _wall_ghosts(c),
     "wall cells' faces": lambda a, c: _wall_faces(
-        c, next(n for n in ("Si", "Sj", "Sk") if c[n] is a)),
+        c, next(n for n in ("Gi", "Gj", "Gk") if c[n] is a)),
     "wall cells": lambda a, c: _side_faces(c, (WALL,)) * a.itemsize,
     # jline_sheet_relax: the cut rows i = 0 of the sections sheet_k
     "sheet: rows i = -1, 0 (j = -1..nj), 1 and k ± 1": lambda a, c: _sheet(c, "q"),
@@ -391,11 +393,11 @@ _SHEET_FACES = tuple(_A(f"{x}{d}", f"sheet: {d} faces {r}", "r")
 #: small array and scalar argument not listed is a few bytes).
 ACCESS: dict[str, tuple[Access, ...]] = {
     # flux.py: per i slab, the j faces then the k faces (face_flux: MUSCL
-    # over cells L-1, L, R, R+1; face_visc: grad, xcg of L, R)
+    # over cells L-1, L, R, R+1; face_visc: grad of L, R and the face's geometry)
     "add_jk_fluxes": (
         _A("q", "interior, j and k ±2 ghosts", "r"),
         _A("grad", "interior, j and k ±1 ghost", "r"),
-        _A("xcg", "interior, j and k ±1 ghost", "r"),
+        _A("Gj", "all", "r"), _A("Gk", "all", "r"),
         _A("Sj", "all", "r"), _A("Wj", "all", "r"), _A("Sk", "all", "r"), _A("Wk", "all", "r"),
         _A("cj0", "all", "r"), _A("cj1", "all", "r"), _A("ck0", "all", "r"),
         _A("ck1", "all", "r"),
@@ -405,7 +407,7 @@ ACCESS: dict[str, tuple[Access, ...]] = {
     "add_i_fluxes": (
         _A("q", "interior, i ±2 ghosts", "r"),
         _A("grad", "interior, i ±1 ghost", "r"),
-        _A("xcg", "interior, i ±1 ghost", "r"),
+        _A("Gi", "all", "r"),
         _A("Si", "all", "r"), _A("Wi", "all", "r"),
         _A("ci0", "all", "r"), _A("ci1", "all", "r"),
         _A("res", "all", "rw"),  # the j, k fluxes in, the total out
@@ -451,10 +453,10 @@ ACCESS: dict[str, tuple[Access, ...]] = {
         _A("q", "wall cells and their 6 neighbours (C1, C2 if not viscous)", "r"),
         _A("grad", "wall cells and their 6 neighbours (C1, C2 if not viscous)", "r",
            "viscous"),
-        _A("xcg", "wall cells' stencil and ghosts G1, G2", "r"),
-        _A("Si", "wall cells' faces", "r", "viscous"),
-        _A("Sj", "wall cells' faces", "r", "viscous"),
-        _A("Sk", "wall cells' faces", "r", "viscous"),
+        _A("xcg", "wall cells C1, C2 and ghosts G1, G2", "r"),
+        _A("Gi", "wall cells' faces", "r", "viscous"),
+        _A("Gj", "wall cells' faces", "r", "viscous"),
+        _A("Gk", "wall cells' faces", "r", "viscous"),
         _A("vol", "wall cells", "r", "viscous"),
         _A("q", "wall ghosts G1, G2", "w"),  # their pressure
     ),
@@ -507,9 +509,9 @@ F_EIG = 19  # ac_eigenvalues: U 5, h 2, sqrt(h² + β|S|²) 9, λ+, λ0, λ− 3
 F_MATFUN = 90  # _matfun_times: two A·v 54, two shifts 16, the sum 20
 F_ABS = F_EIG + 3 + 3 + F_MATFUN  # ac_abs_times: one divided difference, fabc: 115
 F_OUT = F_EIG + 9 + F_MATFUN + 8  # ac_outgoing_times: 126
-F_VISC = 81  # face_visc: d 3, |d|² 5, d·S/|d|² 6, 3 × (mean ḡ 6, corr 7, value 7), |S|²/(d·S) 7
-F_FACE = 2 + 48 + 10 + 3 + 30 + 10 + F_ABS + F_VISC + 18  # face_flux: 317
-F_WALLF = 2 + 6 + F_EIG + F_VISC + 1 + 9 + 4  # wall_flux: 122
+F_VISC = 36  # face_visc: 3 × (sum of the two ḡ 3, ·T 5, ½ 1, Δu 1, ·d·S/|d|² 1, + 1)
+F_FACE = 2 + 48 + 10 + 3 + 30 + 10 + F_ABS + F_VISC + 18  # face_flux: 272
+F_WALLF = 2 + 6 + F_EIG + F_VISC + 1 + 9 + 4  # wall_flux: 77
 F_OD = F_JAC + 12  # _offdiag / _od: A·Δq 27, ½a − λd 3 per row: 39
 F_ODBLOCK = 39 + 16  # _offdiag_block 39 (u·S − W 6, 15 entries 33) and out += B 16
 F_INV4 = 4 * (1 + 8 + 3 * 16)  # _invert4 (Gauss-Jordan, 4 × 8): 228

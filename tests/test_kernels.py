@@ -192,8 +192,18 @@ def _periodic_pad(a, shift=None):
     return out
 
 
+def _face_geometry(xcg, m):
+    out = []
+    for axis, S in enumerate((m.Si, m.Sj, m.Sk)):
+        G = np.zeros(S.shape[:3] + (5,))
+        kn.face_geometry(xcg, np.ascontiguousarray(S), *(int(a == axis) for a in range(3)), G)
+        out.append(G)
+    return out
+
+
 def _flux_residual(q, xcg, m, W, beta=10.0, nu=0.01):
     ni, nj, nk = m.vol.shape
+    Gi, Gj, Gk = _face_geometry(xcg, m)
     grad = np.zeros(q.shape[:3] + (9,))
     kn.cell_gradients(q, m.Si, m.Sj, m.Sk, m.vol, grad, ni)
     grad[...] = _periodic_pad(grad[kn.PAD:-kn.PAD, kn.PAD:-kn.PAD, kn.PAD:-kn.PAD])
@@ -201,9 +211,9 @@ def _flux_residual(q, xcg, m, W, beta=10.0, nu=0.01):
     lam = [np.zeros(a.shape[:-1]) for a in (m.Si, m.Sj, m.Sk)]
     per = lambda a, b: np.full((a, b), kn.PERIODIC, dtype=np.int8)  # noqa: E731
     om = np.ones(nk)
-    kn.add_jk_fluxes(q, grad, xcg, m.Sj, W[1], m.Sk, W[2], res, lam[1], lam[2], beta, beta, nu,
+    kn.add_jk_fluxes(q, grad, Gj, Gk, m.Sj, W[1], m.Sk, W[2], res, lam[1], lam[2], beta, beta, nu,
                      om, 1.0, per(ni, nk), per(ni, nk), per(ni, nj), per(ni, nj), ni)
-    kn.add_i_fluxes(q, grad, xcg, m.Si, W[0], res, lam[0], beta, beta, nu, om, 1.0,
+    kn.add_i_fluxes(q, grad, Gi, m.Si, W[0], res, lam[0], beta, beta, nu, om, 1.0,
                     per(nj, nk), per(nj, nk), ni)
     return res
 
@@ -236,3 +246,30 @@ def test_discrete_gcl_exact_face_integrals_vs_midpoint_grid_flux():
                for S, X in zip((m.Si, m.Sj, m.Sk), xf)]
         r_mid = _flux_residual(q, xcg, m, mid)
         assert np.abs(r_mid[..., 1:]).max() > 1e-5 * scale
+
+
+def test_face_viscous_gradient_from_the_stored_face_geometry():
+    """face_visc with the stored geometry (T, d·S/|d|², |S|²/|d·S|) gives
+    the face gradient's flux ḡ·S + [(u_R − u_L) − ḡ·d] d·S/|d|² and the
+    sweeps' coefficient |S|²/|d·S| of the centroids and face vectors, on
+    every face of a warped periodic grid with random gradients."""
+    rng = np.random.default_rng(3)
+    m = compute_metrics(_warped_periodic_box(5))
+    ni, nj, nk = m.vol.shape
+    q = _periodic_pad(rng.normal(size=(ni, nj, nk, 4)))
+    grad = _periodic_pad(rng.normal(size=(ni, nj, nk, 9)))
+    xcg = _periodic_pad(m.xc, shift=np.eye(3))
+    P = kn.PAD
+    for axis, (S, G) in enumerate(zip((m.Si, m.Sj, m.Sk), _face_geometry(xcg, m))):
+        step = np.eye(3, dtype=int)[axis]
+        for f in np.ndindex(S.shape[:3]):
+            R = np.array(f) + P
+            L = R - step
+            d = xcg[tuple(R)] - xcg[tuple(L)]
+            s = S[f]
+            gbar = 0.5 * (grad[tuple(R)] + grad[tuple(L)]).reshape(3, 3)
+            du = q[tuple(R)][1:] - q[tuple(L)][1:]
+            want = gbar @ s + (du - gbar @ d) * (d @ s) / (d @ d)
+            got = kn.face_visc(q, grad, G, *(int(v) for v in R), *(int(v) for v in step))
+            assert np.allclose(got[:3], want, rtol=1e-13, atol=1e-13 * np.abs(want).max())
+            assert got[3] == pytest.approx((s @ s) / abs(d @ s), rel=1e-13)

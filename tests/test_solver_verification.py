@@ -320,7 +320,7 @@ def test_flux_through_the_cut_is_conservative(oh_grid, hoverfly_motion):
     for k in list(range(k_wall[0])) + list(range(k_wall[1], s.shape[2])):
         for j in range(nj // 2):
             jm = nj - 1 - j
-            f = [np.array(kn.face_flux(s._q, s._grad, s._xcg, P, jj + P, k + P, 1, 0, 0,
+            f = [np.array(kn.face_flux(s._q, s._grad, s._G[0], P, jj + P, k + P, 1, 0, 0,
                                        *m.Si[0, jj, k], s._W[0][0, jj, k], 10.0, 10.0, 0.01,
                                        1.0, 1.0)[:4]) for jj in (j, jm)]
             assert np.allclose(f[0], -f[1], rtol=1e-12, atol=1e-12 * np.abs(f[0]).max())
@@ -579,7 +579,7 @@ def test_wall_block_is_the_model_diagonal_with_the_exact_wall_jacobian(oh_grid, 
         def wall_term(q):
             s._q[P, P + j, P + k] = q
             s._boundaries_and_gradients()
-            F = kn.wall_flux(s._q, s._grad, s._xcg, P, P + j, P + k, 1, 0, 0, *m.Si[0, j, k],
+            F = kn.wall_flux(s._q, s._grad, s._G[0], P, P + j, P + k, 1, 0, 0, *m.Si[0, j, k],
                              s._W[0][0, j, k], beta, s.nu, st.omega)
             return -np.array(F[:4])  # the face flux leaves the cell through −S_i
 

@@ -33,7 +33,7 @@ from .boundary import (
 from .codes import CUT, DIRICHLET, FARFIELD, KIND_CODES, PERIODIC, WALL
 from .flux import (
     PAD, ac_abs_times, ac_eigenvalues, ac_jac_times, ac_outgoing_times, add_i_fluxes,
-    add_jk_fluxes, face_flux, face_visc, wall_flux,
+    add_jk_fluxes, face_flux, face_geometry, face_visc, wall_flux,
 )
 from .gradients import cell_gradients
 from .lines import block_tridiag_solve, iline_factor, iline_sweeps, jline_sheet_relax
@@ -48,8 +48,8 @@ __all__ = [
     "CUT", "DIRICHLET", "FARFIELD", "KIND_CODES", "PAD", "PERIODIC", "WALL",
     "ac_abs_times", "ac_eigenvalues", "ac_jac_times", "ac_outgoing_times", "add_i_fluxes",
     "add_jk_fluxes", "add_sources", "apply_update", "block_tridiag_solve", "cell_gradients",
-    "cell_laplacian", "face_flux", "face_visc", "fas_forcing", "prolong_correction",
-    "restrict_mean",
+    "cell_laplacian", "face_flux", "face_geometry", "face_visc", "fas_forcing",
+    "prolong_correction", "restrict_mean",
     "fill_ghost_gradients", "fill_ghosts", "first_nonfinite", "iline_factor",
     "iline_sweeps", "jline_sheet_relax", "lusgs_sweeps", "lusgs_sweeps_kblocks",
     "wall_block_diagonal", "wall_block_matrix", "wall_flux", "wall_loads", "wall_pressure",

@@ -141,18 +141,16 @@ def fill_ghost_gradients(grad, axis, hi, codes):
 
 
 @kernel
-def cell_laplacian(q, grad, xcg, Si, Sj, Sk, vol, i, j, k):
-    """∇²u of interior cell (i, j, k) from its six viscous face gradients."""
+def cell_laplacian(q, grad, Gi, Gj, Gk, vol, i, j, k):
+    """∇²u of interior cell (i, j, k) from its six viscous face gradients
+    (``Gi``, ``Gj``, ``Gk``: the face geometry, :func:`~.flux.face_geometry`)."""
     I, J, K = i + PAD, j + PAD, k + PAD
-    a = face_visc(q, grad, xcg, I + 1, J, K, 1, 0, 0, Si[i + 1, j, k, 0], Si[i + 1, j, k, 1],
-                  Si[i + 1, j, k, 2])
-    b = face_visc(q, grad, xcg, I, J, K, 1, 0, 0, Si[i, j, k, 0], Si[i, j, k, 1], Si[i, j, k, 2])
-    c = face_visc(q, grad, xcg, I, J + 1, K, 0, 1, 0, Sj[i, j + 1, k, 0], Sj[i, j + 1, k, 1],
-                  Sj[i, j + 1, k, 2])
-    d = face_visc(q, grad, xcg, I, J, K, 0, 1, 0, Sj[i, j, k, 0], Sj[i, j, k, 1], Sj[i, j, k, 2])
-    e = face_visc(q, grad, xcg, I, J, K + 1, 0, 0, 1, Sk[i, j, k + 1, 0], Sk[i, j, k + 1, 1],
-                  Sk[i, j, k + 1, 2])
-    f = face_visc(q, grad, xcg, I, J, K, 0, 0, 1, Sk[i, j, k, 0], Sk[i, j, k, 1], Sk[i, j, k, 2])
+    a = face_visc(q, grad, Gi, I + 1, J, K, 1, 0, 0)
+    b = face_visc(q, grad, Gi, I, J, K, 1, 0, 0)
+    c = face_visc(q, grad, Gj, I, J + 1, K, 0, 1, 0)
+    d = face_visc(q, grad, Gj, I, J, K, 0, 1, 0)
+    e = face_visc(q, grad, Gk, I, J, K + 1, 0, 0, 1)
+    f = face_visc(q, grad, Gk, I, J, K, 0, 0, 1)
     rv = 1.0 / vol[i, j, k]
     return ((a[0] - b[0] + c[0] - d[0] + e[0] - f[0]) * rv,
             (a[1] - b[1] + c[1] - d[1] + e[1] - f[1]) * rv,
@@ -160,7 +158,7 @@ def cell_laplacian(q, grad, xcg, Si, Sj, Sk, vol, i, j, k):
 
 
 @kernel
-def wall_pressure(q, grad, xcg, Si, Sj, Sk, vol, axis, hi, codes, nrm, xf, V, Om, dV, dOm, nu,
+def wall_pressure(q, grad, xcg, Gi, Gj, Gk, vol, axis, hi, codes, nrm, xf, V, Om, dV, dOm, nu,
                   viscous):
     """Pressure ghosts of WALL faces from ∂p/∂n = (−a_wall + ν∇²u)·n.
 
@@ -187,7 +185,7 @@ def wall_pressure(q, grad, xcg, Si, Sj, Sk, vol, axis, hi, codes, nrm, xf, V, Om
             dpdn = -(ax * nx + ay * ny + az * nz)
             C1 = _pidx(axis, c1, A, B)
             if viscous:
-                lx, ly, lz = cell_laplacian(q, grad, xcg, Si, Sj, Sk, vol,
+                lx, ly, lz = cell_laplacian(q, grad, Gi, Gj, Gk, vol,
                                             C1[0] - PAD, C1[1] - PAD, C1[2] - PAD)
                 dpdn += nu * (lx * nx + ly * ny + lz * nz)
             for gpos, cpos in ((g1, c1), (g2, c2)):

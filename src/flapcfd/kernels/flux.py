@@ -47,6 +47,9 @@ Viscous flux (Laplacian form, docs/method.md §7): −ν (∇u)_f · S with the 
 grids, all metric terms kept (the cross-derivatives come from ḡ), and the
 d-directional part is the compact difference, so there is no odd-even
 decoupling.
+The face kernels take it as ḡ·T + (u_R − u_L) d·S/|d|² with T = S −
+(d·S/|d|²) d, from the per-face geometry of :func:`face_geometry` (the grid
+is rigid in the wing frame, so it is made once).
 
 Array layout: cell arrays are padded by two ghost layers on every side,
 shape (ni+4, nj+4, nk+4, c); interior cell (i, j, k) is at (i+2, j+2, k+2).
@@ -135,38 +138,68 @@ def ac_outgoing_times(ux, uy, uz, sx, sy, sz, w, beta, v0, v1, v2, v3):
     return 0.5 * (v0 + r[0]), 0.5 * (v1 + r[1]), 0.5 * (v2 + r[2]), 0.5 * (v3 + r[3])
 
 
+@kernel
+def face_geometry(xcg, S, di, dj, dk, G):
+    """The viscous geometry of the faces of one direction (d = (di, dj, dk)),
+    S (n0, n1, n2, 3), into G (n0, n1, n2, 5): face (a, b, c) lies between
+    the padded cells (a, b, c) + PAD − d and (a, b, c) + PAD, and with the
+    centroid difference d = x_R − x_L (ghosts included) it holds
+
+        T = S − (d·S/|d|²) d,   d·S/|d|²,   |S|²/|d·S|,
+
+    the tangential part of S that the mean cell gradient enters through,
+    the compact difference's coefficient, and the ν-free coefficient of the
+    normal difference in the sweeps (see :func:`face_visc`).  The grid is
+    rigid in the wing frame, so these are made once per grid."""
+    n0, n1, n2 = S.shape[0], S.shape[1], S.shape[2]
+    for a in range(n0):
+        for b in range(n1):
+            for c in range(n2):
+                I, J, K = a + PAD, b + PAD, c + PAD
+                IL, JL, KL = I - di, J - dj, K - dk
+                dx = xcg[I, J, K, 0] - xcg[IL, JL, KL, 0]
+                dy = xcg[I, J, K, 1] - xcg[IL, JL, KL, 1]
+                dz = xcg[I, J, K, 2] - xcg[IL, JL, KL, 2]
+                sx, sy, sz = S[a, b, c, 0], S[a, b, c, 1], S[a, b, c, 2]
+                dd = dx * dx + dy * dy + dz * dz
+                ds = (dx * sx + dy * sy + dz * sz) / dd
+                G[a, b, c, 0] = sx - ds * dx
+                G[a, b, c, 1] = sy - ds * dy
+                G[a, b, c, 2] = sz - ds * dz
+                G[a, b, c, 3] = ds
+                G[a, b, c, 4] = (sx * sx + sy * sy + sz * sz) / max(abs(ds) * dd, 1e-300)
+
+
 @kernel(inline="always")
-def face_visc(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz):
+def face_visc(q, grad, G, I, J, K, di, dj, dk):
     """(∇u)_f · S on the face between padded cells (I−d) and (I, J, K), and
-    ν-free coefficient |S|²/(d·S) of its compact normal difference."""
+    ν-free coefficient |S|²/(d·S) of its compact normal difference; ``G``
+    the face geometry of that direction (:func:`face_geometry`), the face
+    at (I, J, K) − PAD.  With ḡ the mean cell gradient,
+
+        (∇u)_f · S = ḡ·S + [(u_R − u_L) − ḡ·d] d·S/|d|² = ḡ·T + (u_R − u_L) d·S/|d|²."""
     IL, JL, KL = I - di, J - dj, K - dk
-    dx = xcg[I, J, K, 0] - xcg[IL, JL, KL, 0]
-    dy = xcg[I, J, K, 1] - xcg[IL, JL, KL, 1]
-    dz = xcg[I, J, K, 2] - xcg[IL, JL, KL, 2]
-    dd = dx * dx + dy * dy + dz * dz
-    ds = (dx * sx + dy * sy + dz * sz) / dd
+    a, b, c = I - PAD, J - PAD, K - PAD
+    tx, ty, tz, ds = G[a, b, c, 0], G[a, b, c, 1], G[a, b, c, 2], G[a, b, c, 3]
     out0 = 0.0
     out1 = 0.0
     out2 = 0.0
     for m in range(3):
-        g0 = 0.5 * (grad[I, J, K, 3 * m] + grad[IL, JL, KL, 3 * m])
-        g1 = 0.5 * (grad[I, J, K, 3 * m + 1] + grad[IL, JL, KL, 3 * m + 1])
-        g2 = 0.5 * (grad[I, J, K, 3 * m + 2] + grad[IL, JL, KL, 3 * m + 2])
-        corr = q[I, J, K, m + 1] - q[IL, JL, KL, m + 1] - (g0 * dx + g1 * dy + g2 * dz)
-        val = g0 * sx + g1 * sy + g2 * sz + corr * ds
+        g0 = grad[I, J, K, 3 * m] + grad[IL, JL, KL, 3 * m]
+        g1 = grad[I, J, K, 3 * m + 1] + grad[IL, JL, KL, 3 * m + 1]
+        g2 = grad[I, J, K, 3 * m + 2] + grad[IL, JL, KL, 3 * m + 2]
+        val = 0.5 * (g0 * tx + g1 * ty + g2 * tz) + (q[I, J, K, m + 1] - q[IL, JL, KL, m + 1]) * ds
         if m == 0:
             out0 = val
         elif m == 1:
             out1 = val
         else:
             out2 = val
-    s2 = sx * sx + sy * sy + sz * sz
-    dn = abs(ds) * dd
-    return out0, out1, out2, s2 / max(dn, 1e-300)
+    return out0, out1, out2, G[a, b, c, 4]
 
 
 @kernel(inline="always")
-def face_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, beta_tau, nu, omega,
+def face_flux(q, grad, G, I, J, K, di, dj, dk, sx, sy, sz, w, beta, beta_tau, nu, omega,
               muscl):
     """Numerical flux (inviscid FDS + viscous) through the face between
     padded cells (I−d) and (I, J, K), and the face's LU-SGS coefficient
@@ -215,7 +248,7 @@ def face_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, beta_tau, 
         a, b, c = ac_eigenvalues(0.5 * (uL + uR), 0.5 * (vL + vR), 0.5 * (wL + wR), sx, sy, sz,
                                  w, beta_tau)
         rad = max(a, -c, abs(b))
-    gx, gy, gz, cv = face_visc(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz)
+    gx, gy, gz, cv = face_visc(q, grad, G, I, J, K, di, dj, dk)
     return (
         (beta_tau / beta) * (f0 - 0.5 * d0),
         f1 - 0.5 * d1 - nu * gx,
@@ -226,7 +259,7 @@ def face_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, beta_tau, 
 
 
 @kernel(inline="always")
-def wall_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta_tau, nu, omega):
+def wall_flux(q, grad, G, I, J, K, di, dj, dk, sx, sy, sz, w, beta_tau, nu, omega):
     """Flux through a wall face between the ghost (I−d) and the cell
     (I, J, K), same returns as :func:`face_flux` (the wall's flux does not
     depend on the discretisation's β: only ``beta_tau`` enters).
@@ -243,22 +276,22 @@ def wall_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta_tau, nu, om
     rad = ac_eigenvalues(0.5 * (q[I, J, K, 1] + q[IL, JL, KL, 1]),
                          0.5 * (q[I, J, K, 2] + q[IL, JL, KL, 2]),
                          0.5 * (q[I, J, K, 3] + q[IL, JL, KL, 3]), sx, sy, sz, w, beta_tau)
-    gx, gy, gz, cv = face_visc(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz)
+    gx, gy, gz, cv = face_visc(q, grad, G, I, J, K, di, dj, dk)
     return (beta_tau * w, pw * sx - nu * gx, pw * sy - nu * gy, pw * sz - nu * gz,
             0.5 * omega * max(rad[0], -rad[2], abs(rad[1])) + nu * cv)
 
 
 @kernel(inline="always")
-def _flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, beta_tau, nu, omega, muscl,
+def _flux(q, grad, G, I, J, K, di, dj, dk, sx, sy, sz, w, beta, beta_tau, nu, omega, muscl,
           wall):
     if wall:
-        return wall_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta_tau, nu, omega)
-    return face_flux(q, grad, xcg, I, J, K, di, dj, dk, sx, sy, sz, w, beta, beta_tau, nu, omega,
+        return wall_flux(q, grad, G, I, J, K, di, dj, dk, sx, sy, sz, w, beta_tau, nu, omega)
+    return face_flux(q, grad, G, I, J, K, di, dj, dk, sx, sy, sz, w, beta, beta_tau, nu, omega,
                      muscl)
 
 
 @kernel(parallel=True)
-def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, beta_tau, nu, omega_k,
+def add_jk_fluxes(q, grad, Gj, Gk, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, beta_tau, nu, omega_k,
                   muscl, cj0, cj1, ck0, ck1, rows):
     """Set ``res`` to the j- and k-face fluxes (prange over i-slabs: each
     thread owns the cells of its slab) and store the faces' LU-SGS
@@ -279,7 +312,7 @@ def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, beta_ta
             for k in range(nk):
                 wall = (f == 0 and cj0[i, k] == WALL) or (f == nj and cj1[i, k] == WALL)
                 F0, F1, F2, F3, lm = _flux(
-                    q, grad, xcg, I, f + PAD, k + PAD, 0, 1, 0,
+                    q, grad, Gj, I, f + PAD, k + PAD, 0, 1, 0,
                     Sj[i, f, k, 0], Sj[i, f, k, 1], Sj[i, f, k, 2], Wj[i, f, k],
                     beta, beta_tau, nu, omega_k[k], muscl, wall,
                 )
@@ -301,7 +334,7 @@ def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, beta_ta
                 if f > 0:
                     om = max(om, omega_k[f - 1])
                 F0, F1, F2, F3, lm = _flux(
-                    q, grad, xcg, I, j + PAD, f + PAD, 0, 0, 1,
+                    q, grad, Gk, I, j + PAD, f + PAD, 0, 0, 1,
                     Sk[i, j, f, 0], Sk[i, j, f, 1], Sk[i, j, f, 2], Wk[i, j, f],
                     beta, beta_tau, nu, om, muscl, wall,
                 )
@@ -319,7 +352,7 @@ def add_jk_fluxes(q, grad, xcg, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, beta_ta
 
 
 @kernel(parallel=True)
-def add_i_fluxes(q, grad, xcg, Si, Wi, res, lam_i, beta, beta_tau, nu, omega_k, muscl, ci0, ci1,
+def add_i_fluxes(q, grad, Gi, Si, Wi, res, lam_i, beta, beta_tau, nu, omega_k, muscl, ci0, ci1,
                  rows):
     """Add the i-face fluxes to ``res`` (prange over j-slabs) and store the
     faces' LU-SGS coefficients in ``lam_i``; ``beta``, ``beta_tau``,
@@ -333,7 +366,7 @@ def add_i_fluxes(q, grad, xcg, Si, Wi, res, lam_i, beta, beta_tau, nu, omega_k, 
             for k in range(nk):
                 wall = (f == 0 and ci0[j, k] == WALL) or (f == ni and ci1[j, k] == WALL)
                 F0, F1, F2, F3, lm = _flux(
-                    q, grad, xcg, f + PAD, J, k + PAD, 1, 0, 0,
+                    q, grad, Gi, f + PAD, J, k + PAD, 1, 0, 0,
                     Si[f, j, k, 0], Si[f, j, k, 1], Si[f, j, k, 2], Wi[f, j, k],
                     beta, beta_tau, nu, omega_k[k], muscl, wall,
                 )

@@ -677,6 +677,8 @@ class FlowSolver:
         #: the span sections (nk,): the k sections with wall faces on the imin side
         self._span_k = (self._sides[0].codes == kn.WALL).any(axis=0)
         self._xcg = self._ghost_centroids(nodes)
+        #: the viscous face geometry per direction (kn.face_geometry), fixed with the grid
+        self._G = self._face_geometry()
         self._build_wall_blocks()
         self._j_periodic = int(bool((self._sides[2].codes == kn.PERIODIC).all()))
         self._frame_time: float | None = None
@@ -829,6 +831,16 @@ class FlowSolver:
                     val = np.where(codes == kn.CUT, mir, val)
                 xcg[tuple(sel_g)] = val
         return xcg
+
+    def _face_geometry(self) -> tuple[Array, Array, Array]:
+        """(Gi, Gj, Gk): the viscous geometry of the i, j and k faces
+        (:func:`flapcfd.kernels.face_geometry`) from the ghost centroids."""
+        out = []
+        for axis, S in enumerate(self._S):
+            G = np.zeros(S.shape[:3] + (5,))
+            kn.face_geometry(self._xcg, S, *(int(a == axis) for a in range(3)), G)
+            out.append(G)
+        return out[0], out[1], out[2]
 
     def _check_convergence_test(self) -> None:
         """Refuse a convergence test the boundaries cannot support."""
@@ -1052,7 +1064,7 @@ class FlowSolver:
             kn.fill_ghost_gradients(g, s.axis, s.hi, s.codes)
         for s in self._sides:
             if s.has_wall:
-                kn.wall_pressure(q, g, self._xcg, *self._S, self._vol, s.axis, s.hi, s.codes,
+                kn.wall_pressure(q, g, self._xcg, *self._G, self._vol, s.axis, s.hi, s.codes,
                                  s.nrm, s.xf, self._V, self._Om, self._dV, self._dOm, self.nu,
                                  int(st.wall_viscous_pressure))
 
@@ -1077,15 +1089,15 @@ class FlowSolver:
         st = self.settings
         rows = rows or self.shape[0]
         self._boundaries_and_gradients(rows)
-        q, g, xcg = self._q, self._grad, self._xcg
+        q, g, (Gi, Gj, Gk) = self._q, self._grad, self._G
         (Si, Sj, Sk), (Wi, Wj, Wk), (li, lj, lk) = self._S, self._W, self._lam
         muscl = 1.0 if st.muscl else 0.0
         c = [s.codes for s in self._sides]
         om = self._omega_sections()
         bt = st.beta_tau
-        kn.add_jk_fluxes(q, g, xcg, Sj, Wj, Sk, Wk, self._res, lj, lk, st.beta, bt, self.nu,
+        kn.add_jk_fluxes(q, g, Gj, Gk, Sj, Wj, Sk, Wk, self._res, lj, lk, st.beta, bt, self.nu,
                          om, muscl, c[2], c[3], c[4], c[5], rows)
-        kn.add_i_fluxes(q, g, xcg, Si, Wi, self._res, li, st.beta, bt, self.nu, om, muscl,
+        kn.add_i_fluxes(q, g, Gi, Si, Wi, self._res, li, st.beta, bt, self.nu, om, muscl,
                         c[0], c[1], rows)
         rdt = 0.0 if self.steady else 1.0 / self.dt
         key = self._test_weight_key()
