@@ -707,8 +707,8 @@ def _check_line_solves(s, minv, c, rows):
     Wj, Wk = np.zeros_like(s._W[1]), np.zeros_like(s._W[2])
     lj, lk = np.zeros_like(s._lam[1]), np.zeros_like(s._lam[2])
     kn.iline_sweeps(s._q, s._res, minv, c, s._sides[0].codes, 0, 0, s._S[0], Sj, Sk, s._W[0],
-                    Wj, Wk, s._lam[0], lj, lk, beta, dq, np.zeros((ni, nj, nk, 4)),
-                    np.zeros((ni, nj, nk, 4)), 3, rows)
+                    Wj, Wk, s._lam[0], lj, lk, beta, dq, np.zeros((nj, ni, nk, 4)),
+                    np.zeros((nj, ni, nk, 4)), 3, rows)
     assert (dq[P + rows:-P, P:-P, P:-P] == 7.0).all()
     q = s._q[P:-P, P:-P, P:-P]
     Si, Wi, li = s._S[0], s._W[0], s._lam[0]
@@ -745,7 +745,7 @@ def _iline_sweep(s, minv, c, cut, chunks, rows=None):
     dq = np.zeros_like(s._dq)
     kn.iline_sweeps(s._q, s._res, minv, c, s._sides[0].codes, int(cut),
                     s._j_periodic * int(cut), *s._S, *s._W, *s._lam, s.settings.beta, dq,
-                    np.zeros((ni, nj, nk, 4)), np.zeros((ni, nj, nk, 4)), chunks, rows or ni)
+                    np.zeros((nj, ni, nk, 4)), np.zeros((nj, ni, nk, 4)), chunks, rows or ni)
     return dq
 
 

@@ -193,7 +193,7 @@ def _backward_terms(q, dq, dqf, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, bet
     plane j + 1 and the periodic plane nj − 1 (at j = 0) with their latest
     Δq, the lines k ± 1 with their forward Δq (``dqf``), the mirror across
     the cut when 2j < nj (its plane already swept backwards)."""
-    nj, nk = dqf.shape[1], dqf.shape[2]
+    nj, nk = dqf.shape[0], dqf.shape[2]
     I, J, K = i + PAD, j + PAD, k + PAD
     o0 = o1 = o2 = o3 = 0.0
     if j < nj - 1:
@@ -211,16 +211,16 @@ def _backward_terms(q, dq, dqf, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, bet
         o2 += a[2]
         o3 += a[3]
     if k > 0:
-        a = _od_v(q, I, J, K - 1, dqf[i, j, k - 1, 0], dqf[i, j, k - 1, 1],
-                  dqf[i, j, k - 1, 2], dqf[i, j, k - 1, 3], -Sk[i, j, k, 0], -Sk[i, j, k, 1],
+        a = _od_v(q, I, J, K - 1, dqf[j, i, k - 1, 0], dqf[j, i, k - 1, 1],
+                  dqf[j, i, k - 1, 2], dqf[j, i, k - 1, 3], -Sk[i, j, k, 0], -Sk[i, j, k, 1],
                   -Sk[i, j, k, 2], -Wk[i, j, k], lam_k[i, j, k], beta)
         o0 += a[0]
         o1 += a[1]
         o2 += a[2]
         o3 += a[3]
     if k < nk - 1:
-        a = _od_v(q, I, J, K + 1, dqf[i, j, k + 1, 0], dqf[i, j, k + 1, 1],
-                  dqf[i, j, k + 1, 2], dqf[i, j, k + 1, 3], Sk[i, j, k + 1, 0],
+        a = _od_v(q, I, J, K + 1, dqf[j, i, k + 1, 0], dqf[j, i, k + 1, 1],
+                  dqf[j, i, k + 1, 2], dqf[j, i, k + 1, 3], Sk[i, j, k + 1, 0],
                   Sk[i, j, k + 1, 1], Sk[i, j, k + 1, 2], Wk[i, j, k + 1],
                   lam_k[i, j, k + 1], beta)
         o0 += a[0]
@@ -252,17 +252,17 @@ def _chunk_lines(q, res, Minv, C, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi
             if fwd:
                 b0, b1, b2, b3 = _forward_rhs(q, res, dq, Si, Sj, Wi, Wj, lam_i, lam_j, beta,
                                               i, j, k, cut0, cut_implicit, j_periodic)
-                bf[i, j, k, 0] = b0
-                bf[i, j, k, 1] = b1
-                bf[i, j, k, 2] = b2
-                bf[i, j, k, 3] = b3
+                bf[j, i, k, 0] = b0
+                bf[j, i, k, 1] = b1
+                bf[j, i, k, 2] = b2
+                bf[j, i, k, 3] = b3
             else:
                 o = _backward_terms(q, dq, dqf, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k,
                                     beta, i, j, k, cut0, cut_implicit, j_periodic)
-                b0 = bf[i, j, k, 0] - o[0]
-                b1 = bf[i, j, k, 1] - o[1]
-                b2 = bf[i, j, k, 2] - o[2]
-                b3 = bf[i, j, k, 3] - o[3]
+                b0 = bf[j, i, k, 0] - o[0]
+                b1 = bf[j, i, k, 1] - o[1]
+                b2 = bf[j, i, k, 2] - o[2]
+                b3 = bf[j, i, k, 3] - o[3]
             if i > 0:
                 a = _od(q, dq, I - 1, J, K, I - 1, J, K, -Si[i, j, k, 0], -Si[i, j, k, 1],
                         -Si[i, j, k, 2], -Wi[i, j, k], lam_i[i, j, k], beta)
@@ -276,7 +276,7 @@ def _chunk_lines(q, res, Minv, C, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi
     if fwd:
         for k in range(ka, kb):
             for c in range(4):
-                dqf[rows - 1, j, k, c] = dq[rows - 1 + PAD, J, k + PAD, c]
+                dqf[j, rows - 1, k, c] = dq[rows - 1 + PAD, J, k + PAD, c]
     for i in range(rows - 2, -1, -1):
         I = i + PAD
         for k in range(ka, kb):
@@ -288,7 +288,7 @@ def _chunk_lines(q, res, Minv, C, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi
                                       + C[j, i, k, c, 2] * d2 + C[j, i, k, c, 3] * d3)
                 dq[I, J, K, c] = v
                 if fwd:
-                    dqf[i, j, k, c] = v
+                    dqf[j, i, k, c] = v
 
 
 @kernel(parallel=True)
@@ -305,11 +305,11 @@ def iline_sweeps(q, res, Minv, C, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi
     through all the planes on their own: in the forward pass a line couples
     only to lines of the same k (planes j ± 1, the mirror across the cut,
     the periodic neighbour), and in the backward pass the k ± 1 lines enter
-    with their forward Δq, kept in ``dqf`` (ni, nj, nk, 4).  So a sweep is
+    with their forward Δq, kept in ``dqf`` (nj, ni, nk, 4).  So a sweep is
     two parallel regions, not one or two per plane.  The result depends on
     neither ``nchunks`` nor the number of threads.  The couplings of the
     forward right-hand side have not changed when the backward pass comes
-    to their plane, so that part is kept in ``bf`` (ni, nj, nk, 4) and not
+    to their plane, so that part is kept in ``bf`` (nj, ni, nk, 4) and not
     evaluated twice.
 
     ``rows`` < ni: the lines cut after row ``rows`` − 1, Δq = 0 beyond (the

@@ -1182,8 +1182,8 @@ class FlowSolver:
             self._line_minv = np.zeros((nj, ni, nk, 4, 4))
             self._line_c = np.zeros((nj, ni, nk, 4, 4))
             self._line_work = (np.zeros((nj, 4, 4)), np.zeros((nj, 4, 4)), np.zeros((nj, 4, 8)))
-            self._line_forward = np.zeros((ni, nj, nk, 4))
-            self._line_rhs = np.zeros((ni, nj, nk, 4))
+            self._line_forward = np.zeros((nj, ni, nk, 4))
+            self._line_rhs = np.zeros((nj, ni, nk, 4))
             self._line_age = -1
         if self._line_age < 0 or 0 < st.line_refactor <= self._line_age or self._line_eager:
             wslot, dblk = self._blocks(invert=False)
