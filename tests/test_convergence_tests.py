@@ -493,6 +493,7 @@ def test_the_converged_case_changes_only_the_iteration(repo_root):
     assert (st.mg_cycles, st.omega, st.omega_span, st.sweep_region) == (3, 0.8, 0.0, "near")
     assert (st.beta, st.beta_pseudo, st.beta_tau) == (10.0, 14.0, 14.0)
     assert (st.relaxation, st.sheet_rows, st.line_refactor) == ("iline", 3, 0)
+    assert st.line_factor_steps == 4
     assert (st.residual_drop, st.drop_reference_steps, st.divergence_region) == (1e-3, 96, "near")
     for table in set(base.tables) | set(conv.tables):
         if table in ("case", "cfd"):
@@ -504,7 +505,7 @@ def test_the_converged_case_changes_only_the_iteration(repo_root):
     assert changed == {"multigrid_levels", "mg_post", "sheet_lines", "residual_drop",
                        "max_subiterations", "drop_reference_steps", "divergence_region",
                        "sheet_rows", "relaxation", "mg_cycles", "omega", "beta_pseudo",
-                       "sweep_region"}
+                       "sweep_region", "line_factor_steps"}
 
 
 def test_the_converged_case_starts_from_rest(repo_root, monkeypatch):

@@ -219,6 +219,34 @@ def test_mg_cycles_leaves_the_later_sub_iterations_to_fine_sweeps(smoke, monkeyp
     assert info.converged and calls["cycles"] == info.n_sub > 1, info
 
 
+def test_line_factor_steps_factors_the_lines_every_nth_step(smoke, monkeypatch):
+    """line_factor_steps = n: the i lines are factored at the start of the
+    steps whose count is a multiple of n, and after load_state (one sweep
+    a step, so that no rise of the residual refactors)."""
+    s = smoke.solver
+    _converged_smoke(smoke, 1e-3)
+    state = dict(s.state(), step=10)
+    calls = []
+    factor = kn.iline_factor
+
+    def counted(q, *a):
+        if q is s._q:
+            calls.append(s.step_count)
+        return factor(q, *a)
+
+    monkeypatch.setattr(kn, "iline_factor", counted)
+    for n, want in ((3, [10, 12, 15]), (1, [10, 11, 12, 13, 14, 15])):
+        s.settings = SolverSettings(relaxation="iline", max_subiterations=1,
+                                    line_factor_steps=n)
+        s.load_state(state)
+        calls.clear()
+        for _ in range(6):
+            s.step()
+        assert calls == want, (n, calls)
+    with pytest.raises(ValueError, match="line_factor_steps"):
+        SolverSettings(line_factor_steps=0)
+
+
 def test_coarse_levels_follow_a_changed_motion(tiny, hoverfly_case):
     mg = tiny.multigrid()
     mg.start_step(0.3)

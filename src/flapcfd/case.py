@@ -55,6 +55,7 @@ SIGNATURE_DEFAULTS = {
     ("cfd", "sheet_rows"): 1,
     ("cfd", "relaxation"): "lusgs",
     ("cfd", "line_refactor"): 0,
+    ("cfd", "line_factor_steps"): 1,
     ("cfd", "omega"): 1.0,
     ("cfd", "omega_span"): 0.0,
     ("cfd", "sweep_region"): "all",
@@ -274,6 +275,12 @@ CASE_SCHEMA: dict[str, Table] = {
                 "rose or is above a tenth of the step's first (the first steps from rest: at "
                 "every sweep while it is); n >= 1: also every n sweeps after that",
                 default=0, lo=0, hi=1000,
+            ),
+            "line_factor_steps": F(
+                "int", "relaxation = 'iline': the line operators factored at the start of "
+                "every n-th physical step only (1: every step), and after a restart or a step "
+                "done again; the other steps start from the last factorisation",
+                default=1, lo=1, hi=1000,
             ),
             "multigrid_levels": F(
                 "int", "FAS geometric multigrid in pseudo time: 0 or 1: off; n >= 2: up to n "

@@ -274,6 +274,18 @@ class SolverSettings:
         paper); n ≥ 1: also every n sweeps after that.  On the periodic
         hover the factorisation of the step's first iterate takes as few
         cycles as one refreshed at every sweep (docs/solver.md).
+    line_factor_steps : int
+        With ``"iline"``: the factorisation at a step's start is made in
+        the steps whose count is a multiple of n only (1, the default:
+        every step), and besides after a restart, a change of the flow
+        from outside (:meth:`load_state`, :meth:`set_flow`) and a step
+        done again with ω = 1; the other steps start from the last one
+        (the rises of the residual still refactor).  On a paper step the
+        factorisation costs about 2 % (docs/solver.md).  A restart from a
+        step whose count is a multiple of n (every cycle's end, when n
+        divides the steps per cycle) reproduces the run bit for bit; from
+        another step it factors anew, and the run then agrees with the
+        uninterrupted one to the steps' convergence.
     multigrid_levels : int
         FAS geometric multigrid in pseudo time (docs/solver.md, "Multigrid
         in pseudo time (FAS)"; :mod:`flapcfd.solver.multigrid`): 0 or 1
@@ -366,6 +378,7 @@ class SolverSettings:
     mg_prolong: str = "trilinear"
     mg_damping: float = 1.0
     mg_cycles: int = 0
+    line_factor_steps: int = 1
     sweep_region: str = "all"
     drop_reference_steps: int = 0
 
@@ -423,6 +436,8 @@ class SolverSettings:
             raise ValueError(f"sheet_rows must be >= 1, got {self.sheet_rows}")
         if self.line_refactor < 0:
             raise ValueError(f"line_refactor must be >= 0, got {self.line_refactor}")
+        if self.line_factor_steps < 1:
+            raise ValueError(f"line_factor_steps must be >= 1, got {self.line_factor_steps}")
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0, got {self.threads}")
         if self.multigrid_levels < 0:
@@ -488,8 +503,8 @@ CASE_KEYS = ("beta", "beta_pseudo", "max_subiterations", "residual_drop", "conve
              "divergence_drop", "divergence_region", "divergence_distance", "loads_tolerance",
              "loads_window", "multigrid_levels", "mg_pre", "mg_post", "mg_coarse", "mg_cycle",
              "mg_prolong", "mg_damping", "mg_cycles", "sheet_lines", "sheet_rows",
-             "drop_reference_steps", "relaxation", "line_refactor", "omega", "omega_span",
-             "sweep_region")
+             "drop_reference_steps", "relaxation", "line_refactor", "line_factor_steps", "omega",
+             "omega_span", "sweep_region")
 
 
 def _loads_within(loads: Array, before: Array, tol: float) -> bool:
@@ -797,6 +812,7 @@ class FlowSolver:
         self._line_c: Array | None = None  # the lines' back-substitution blocks Minv U
         self._line_age = -1  # sweeps since the line factorisation (−1: none this step)
         self._line_eager = False  # factor the lines at every sweep (early steps from rest)
+        self._line_stale = True  # factor the lines at the next step's start whatever the settings
 
     def _ghost_centroids(self, nodes: Array) -> Array:
         """Cell centroids with ghosts: periodic images (translated by the
@@ -965,6 +981,7 @@ class FlowSolver:
         if t is not None:
             self.t = float(t)
         self._frame_time = None
+        self._line_stale = True
 
     def state(self) -> dict[str, Any]:
         """Everything for an exact restart: both time levels, t, step count."""
@@ -975,7 +992,8 @@ class FlowSolver:
 
     def load_state(self, state: dict[str, Any]) -> None:
         """Restore a :meth:`state`; the following steps reproduce the
-        un-restarted run bit for bit."""
+        un-restarted run bit for bit (with ``line_factor_steps`` n > 1:
+        from a step whose count is a multiple of n)."""
         P = kn.PAD
         q = np.asarray(state["q"], dtype=np.float64)
         qp = np.asarray(state["q_prev"], dtype=np.float64)
@@ -988,6 +1006,7 @@ class FlowSolver:
         self._first_norms = [tuple(float(x) for x in row)
                              for row in np.asarray(state.get("drop_reference", ())).reshape(-1, 3)]
         self._frame_time = None
+        self._line_stale = True
 
     def fields(self) -> dict[str, Array]:
         """Cell-centred ``p`` (ni, nj, nk), ``u`` (ni, nj, nk, 3) and the
@@ -1383,6 +1402,7 @@ class FlowSolver:
         first_norms = self._first_norms
         info, diverged = self._subiterate(t_new, low_omega)
         if diverged:
+            self._line_stale = True  # factored with the omega below 1
             self._q[P:-P, P:-P, P:-P] = self._qn
             self._first_norms = first_norms
             self.settings = dataclasses.replace(st, omega=1.0, omega_span=0.0)
@@ -1391,6 +1411,7 @@ class FlowSolver:
             finally:
                 self.settings = st
             info = dataclasses.replace(info, redone=True)
+            self._line_stale = True  # factored with omega 1
         self._qprev[...] = self._qn
         self.t = t_new
         self.step_count += 1
@@ -1418,7 +1439,10 @@ class FlowSolver:
         rows = 0  # the rows the last sweep updated (0: all)
         mg = self.multigrid()
         from_rest = self.step_count < REST_STEPS
-        self._refactor_lines(mg, from_rest and st.relaxation == "iline", True)
+        self._refactor_lines(mg, from_rest and st.relaxation == "iline",
+                             from_rest or self._line_stale
+                             or self.step_count % st.line_factor_steps == 0)
+        self._line_stale = False
         with self._threads():
             if mg is not None:
                 mg.start_step(t_new)
