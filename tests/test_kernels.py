@@ -7,6 +7,7 @@ import pytest
 
 from flapcfd import kernels as kn
 from flapcfd.mesh.metrics import compute_metrics
+from flapcfd.solver.flow import face_geometries
 
 pytestmark = pytest.mark.verification
 
@@ -192,18 +193,9 @@ def _periodic_pad(a, shift=None):
     return out
 
 
-def _face_geometry(xcg, m):
-    out = []
-    for axis, S in enumerate((m.Si, m.Sj, m.Sk)):
-        G = np.zeros(S.shape[:3] + (5,))
-        kn.face_geometry(xcg, np.ascontiguousarray(S), *(int(a == axis) for a in range(3)), G)
-        out.append(G)
-    return out
-
-
 def _flux_residual(q, xcg, m, W, beta=10.0, nu=0.01):
     ni, nj, nk = m.vol.shape
-    Gi, Gj, Gk = _face_geometry(xcg, m)
+    Gi, Gj, Gk = face_geometries(xcg, m.Si, m.Sj, m.Sk)
     grad = np.zeros(q.shape[:3] + (9,))
     kn.cell_gradients(q, m.Si, m.Sj, m.Sk, m.vol, grad, ni)
     grad[...] = _periodic_pad(grad[kn.PAD:-kn.PAD, kn.PAD:-kn.PAD, kn.PAD:-kn.PAD])
@@ -260,7 +252,7 @@ def test_face_viscous_gradient_from_the_stored_face_geometry():
     grad = _periodic_pad(rng.normal(size=(ni, nj, nk, 9)))
     xcg = _periodic_pad(m.xc, shift=np.eye(3))
     P = kn.PAD
-    for axis, (S, G) in enumerate(zip((m.Si, m.Sj, m.Sk), _face_geometry(xcg, m))):
+    for axis, (S, G) in enumerate(zip((m.Si, m.Sj, m.Sk), face_geometries(xcg, m.Si, m.Sj, m.Sk))):
         step = np.eye(3, dtype=int)[axis]
         for f in np.ndindex(S.shape[:3]):
             R = np.array(f) + P

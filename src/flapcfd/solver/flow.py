@@ -507,6 +507,18 @@ CASE_KEYS = ("beta", "beta_pseudo", "max_subiterations", "residual_drop", "conve
              "omega_span", "sweep_region")
 
 
+def face_geometries(xcg: Array, Si: Array, Sj: Array, Sk: Array) -> tuple[Array, Array, Array]:
+    """(Gi, Gj, Gk): the viscous geometry of the i, j and k faces
+    (:func:`flapcfd.kernels.face_geometry`) from the padded centroids
+    ``xcg`` (ghosts included) and the face vectors."""
+    out = []
+    for axis, S in enumerate((Si, Sj, Sk)):
+        G = np.zeros(S.shape[:3] + (5,))
+        kn.face_geometry(xcg, np.ascontiguousarray(S), *(int(a == axis) for a in range(3)), G)
+        out.append(G)
+    return out[0], out[1], out[2]
+
+
 def _loads_within(loads: Array, before: Array, tol: float) -> bool:
     """Whether force (loads[:3]) and moment (loads[3:]) changed from
     ``before`` by at most ``tol`` times their magnitude."""
@@ -693,7 +705,7 @@ class FlowSolver:
         self._span_k = (self._sides[0].codes == kn.WALL).any(axis=0)
         self._xcg = self._ghost_centroids(nodes)
         #: the viscous face geometry per direction (kn.face_geometry), fixed with the grid
-        self._G = self._face_geometry()
+        self._G = face_geometries(self._xcg, *self._S)
         self._build_wall_blocks()
         self._j_periodic = int(bool((self._sides[2].codes == kn.PERIODIC).all()))
         self._frame_time: float | None = None
@@ -847,16 +859,6 @@ class FlowSolver:
                     val = np.where(codes == kn.CUT, mir, val)
                 xcg[tuple(sel_g)] = val
         return xcg
-
-    def _face_geometry(self) -> tuple[Array, Array, Array]:
-        """(Gi, Gj, Gk): the viscous geometry of the i, j and k faces
-        (:func:`flapcfd.kernels.face_geometry`) from the ghost centroids."""
-        out = []
-        for axis, S in enumerate(self._S):
-            G = np.zeros(S.shape[:3] + (5,))
-            kn.face_geometry(self._xcg, S, *(int(a == axis) for a in range(3)), G)
-            out.append(G)
-        return out[0], out[1], out[2]
 
     def _check_convergence_test(self) -> None:
         """Refuse a convergence test the boundaries cannot support."""
