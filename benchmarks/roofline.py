@@ -402,7 +402,7 @@ ACCESS: dict[str, tuple[Access, ...]] = {
         _A("cj0", "all", "r"), _A("cj1", "all", "r"), _A("ck0", "all", "r"),
         _A("ck1", "all", "r"),
         _A("res", "all", "w"),  # zeroed per slab, then accumulated in the cache
-        _A("lam_j", "all", "w"), _A("lam_k", "all", "w"),
+        _A("lam_j", "all", "w", "coeffs"), _A("lam_k", "all", "w", "coeffs"),
     ),
     "add_i_fluxes": (
         _A("q", "interior, i ±2 ghosts", "r"),
@@ -411,15 +411,15 @@ ACCESS: dict[str, tuple[Access, ...]] = {
         _A("Si", "all", "r"), _A("Wi", "all", "r"),
         _A("ci0", "all", "r"), _A("ci1", "all", "r"),
         _A("res", "all", "rw"),  # the j, k fluxes in, the total out
-        _A("lam_i", "all", "w"),
+        _A("lam_i", "all", "w", "coeffs"),
     ),
     # sources.py
     "add_sources": (
         _A("q", "interior", "r"),  # u, v, w of the cell (its record)
         _A("qn", "all", "r", "rdt"), _A("qnm1", "all", "r", "rdt"),
         _A("vol", "all", "r"), _A("src", "all", "r", "has_src"),
-        _A("lam_i", "all", "r"), _A("lam_j", "all", "r"), _A("lam_k", "all", "r"),
-        _A("res", "all", "rw"), _A("diag", "all", "w"),
+        *(_A(f"lam_{d}", "all", "r", "coeffs") for d in "ijk"),
+        _A("res", "all", "rw"), _A("diag", "all", "w", "coeffs"),
         _A("sq_partial", "all", "w"), _A("div_partial", "all", "w"),
         _A("divsq_partial", "all", "w"),
         _A("weight", "all", "r", "has_weight"),
@@ -638,7 +638,9 @@ def cost(name: str, c: dict[str, Any]) -> Cost:
 
 
 def _call_args(f: Any, name: str, args: tuple[Any, ...]) -> dict[str, Any]:
-    c = dict(inspect.signature(f.py_func).bind(*args).arguments)
+    bound = inspect.signature(f.py_func).bind(*args)
+    bound.apply_defaults()  # e.g. the flux kernels' coeffs
+    c = dict(bound.arguments)
     first = next(a for a in args if isinstance(a, np.ndarray))
     c["ni"], c["nj"], c["nk"] = (n - 2 * P for n in first.shape[:3])
     return c

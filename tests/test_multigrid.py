@@ -352,6 +352,61 @@ def test_sweep_region_near_evaluates_the_rows_it_changed_exactly(smoke):
         np.testing.assert_array_equal(a, b)
 
 
+def test_a_residual_without_coefficients_leaves_them_and_gives_the_same_residual(smoke):
+    """``residual(coefficients=False)`` gives R* and every norm as the
+    whole residual does, bit for bit, and leaves the face coefficients and
+    the diagonal of the earlier iterate in place (β_τ ≠ β and ω < 1, so
+    both branches of the coefficient are skipped)."""
+    s = _converged_smoke(smoke, 1e-3)
+    s.settings = SolverSettings(**_LOCAL, omega=0.8, beta_pseudo=14.0)
+    s._set_frame(s.t)
+    s.residual()
+    coeffs = [a.copy() for a in (s._diag, *s._lam)]
+    rng = np.random.default_rng(11)
+    s._q[P:-P, P:-P, P:-P] += 1e-3 * rng.standard_normal((*s.shape, 4))
+    part = s.residual(coefficients=False)
+    got = _region_arrays(s)
+    for a, b in zip(coeffs, (s._diag, *s._lam)):
+        np.testing.assert_array_equal(a, b)
+    whole = s.residual()
+    assert part == whole
+    skip = {1, 2, 3, 4}  # the diagonal and the coefficients: now the new iterate's
+    for n, (a, b) in enumerate(zip(got, _region_arrays(s))):
+        if n not in skip:
+            np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(coeffs[0], s._diag)
+
+
+def test_fas_steps_need_no_coefficients_of_the_restricted_residual(smoke, monkeypatch):
+    """The FAS cycle's restriction takes a residual without the sweeps'
+    coefficients; two steps of the converged case's smoother end bit for
+    bit where they end with every residual making its coefficients: no
+    sweep reads the ones left out."""
+    s = _converged_smoke(smoke, 1e-3)
+    state = s.state()
+    settings = SolverSettings(**_LOCAL, omega=0.8, beta_pseudo=14.0)
+    calls = {"without": 0}
+    residual = FlowSolver.residual
+
+    def counted(self, rows=0, coefficients=True):
+        calls["without"] += not coefficients
+        return residual(self, rows, coefficients)
+
+    def run(patched):
+        s.load_state(state)
+        s.settings = settings
+        monkeypatch.setattr(FlowSolver, "residual", patched)
+        out = [s.step() for _ in range(2)]
+        monkeypatch.setattr(FlowSolver, "residual", residual)
+        return out, s._q.copy()
+
+    skipped, q_skipped = run(counted)
+    assert calls["without"] > 0
+    made, q_made = run(lambda self, rows=0, coefficients=True: residual(self, rows, True))
+    assert [i.n_sub for i in skipped] == [i.n_sub for i in made]
+    np.testing.assert_array_equal(q_skipped, q_made)
+
+
 def test_sweep_region_near_sweeps_the_near_rows_and_reaches_the_same_step(smoke, monkeypatch):
     """With ``sweep_region = "near"`` the fine sweeps after the cycles
     update the rows of the near cells (and SWEEP_MARGIN more) only; a step

@@ -200,7 +200,7 @@ def face_visc(q, grad, G, I, J, K, di, dj, dk):
 
 @kernel(inline="always")
 def face_flux(q, grad, G, I, J, K, di, dj, dk, sx, sy, sz, w, beta, beta_tau, nu, omega,
-              muscl):
+              muscl, coeffs=True):
     """Numerical flux (inviscid FDS + viscous) through the face between
     padded cells (I−d) and (I, J, K), and the face's LU-SGS coefficient
     ½ω·max|λ| + ν|S|²/(d·S).
@@ -209,7 +209,9 @@ def face_flux(q, grad, G, I, J, K, di, dj, dk, sx, sy, sz, w, beta, beta_tau, nu
     |A(β)|); ``beta_tau`` the β of the pseudo-time iteration: the
     continuity row comes back times β_τ/β (so that it reads β_τ × the
     numerical volume flux) and max|λ| is that of A(β_τ).  The converged
-    solution does not depend on β_τ.
+    solution does not depend on β_τ.  ``coeffs`` false: the coefficient is
+    not evaluated (0 is returned in its place), for a residual whose
+    coefficients no sweep uses.
 
     Returns
     -------
@@ -244,22 +246,25 @@ def face_flux(q, grad, G, I, J, K, di, dj, dk, sx, sy, sz, w, beta, beta_tau, nu
         0.5 * (uL + uR), 0.5 * (vL + vR), 0.5 * (wL + wR), sx, sy, sz, w, beta,
         pR - pL, uR - uL, vR - vL, wR - wL,
     )
-    if beta_tau != beta:
-        a, b, c = ac_eigenvalues(0.5 * (uL + uR), 0.5 * (vL + vR), 0.5 * (wL + wR), sx, sy, sz,
-                                 w, beta_tau)
-        rad = max(a, -c, abs(b))
     gx, gy, gz, cv = face_visc(q, grad, G, I, J, K, di, dj, dk)
+    lam = 0.0
+    if coeffs:
+        if beta_tau != beta:
+            a, b, c = ac_eigenvalues(0.5 * (uL + uR), 0.5 * (vL + vR), 0.5 * (wL + wR), sx, sy,
+                                     sz, w, beta_tau)
+            rad = max(a, -c, abs(b))
+        lam = 0.5 * omega * rad + nu * cv
     return (
         (beta_tau / beta) * (f0 - 0.5 * d0),
         f1 - 0.5 * d1 - nu * gx,
         f2 - 0.5 * d2 - nu * gy,
         f3 - 0.5 * d3 - nu * gz,
-        0.5 * omega * rad + nu * cv,
+        lam,
     )
 
 
 @kernel(inline="always")
-def wall_flux(q, grad, G, I, J, K, di, dj, dk, sx, sy, sz, w, beta_tau, nu, omega):
+def wall_flux(q, grad, G, I, J, K, di, dj, dk, sx, sy, sz, w, beta_tau, nu, omega, coeffs=True):
     """Flux through a wall face between the ghost (I−d) and the cell
     (I, J, K), same returns as :func:`face_flux` (the wall's flux does not
     depend on the discretisation's β: only ``beta_tau`` enters).
@@ -273,26 +278,29 @@ def wall_flux(q, grad, G, I, J, K, di, dj, dk, sx, sy, sz, w, beta_tau, nu, omeg
     """
     IL, JL, KL = I - di, J - dj, K - dk
     pw = 0.5 * (q[I, J, K, 0] + q[IL, JL, KL, 0])
-    rad = ac_eigenvalues(0.5 * (q[I, J, K, 1] + q[IL, JL, KL, 1]),
-                         0.5 * (q[I, J, K, 2] + q[IL, JL, KL, 2]),
-                         0.5 * (q[I, J, K, 3] + q[IL, JL, KL, 3]), sx, sy, sz, w, beta_tau)
     gx, gy, gz, cv = face_visc(q, grad, G, I, J, K, di, dj, dk)
-    return (beta_tau * w, pw * sx - nu * gx, pw * sy - nu * gy, pw * sz - nu * gz,
-            0.5 * omega * max(rad[0], -rad[2], abs(rad[1])) + nu * cv)
+    lam = 0.0
+    if coeffs:
+        rad = ac_eigenvalues(0.5 * (q[I, J, K, 1] + q[IL, JL, KL, 1]),
+                             0.5 * (q[I, J, K, 2] + q[IL, JL, KL, 2]),
+                             0.5 * (q[I, J, K, 3] + q[IL, JL, KL, 3]), sx, sy, sz, w, beta_tau)
+        lam = 0.5 * omega * max(rad[0], -rad[2], abs(rad[1])) + nu * cv
+    return (beta_tau * w, pw * sx - nu * gx, pw * sy - nu * gy, pw * sz - nu * gz, lam)
 
 
 @kernel(inline="always")
 def _flux(q, grad, G, I, J, K, di, dj, dk, sx, sy, sz, w, beta, beta_tau, nu, omega, muscl,
-          wall):
+          wall, coeffs):
     if wall:
-        return wall_flux(q, grad, G, I, J, K, di, dj, dk, sx, sy, sz, w, beta_tau, nu, omega)
+        return wall_flux(q, grad, G, I, J, K, di, dj, dk, sx, sy, sz, w, beta_tau, nu, omega,
+                         coeffs)
     return face_flux(q, grad, G, I, J, K, di, dj, dk, sx, sy, sz, w, beta, beta_tau, nu, omega,
-                     muscl)
+                     muscl, coeffs)
 
 
 @kernel(parallel=True)
 def add_jk_fluxes(q, grad, Gj, Gk, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, beta_tau, nu, omega_k,
-                  muscl, cj0, cj1, ck0, ck1, rows):
+                  muscl, cj0, cj1, ck0, ck1, rows, coeffs=True):
     """Set ``res`` to the j- and k-face fluxes (prange over i-slabs: each
     thread owns the cells of its slab) and store the faces' LU-SGS
     coefficients in ``lam_j``, ``lam_k``.  ``omega_k`` (nk,): the ω of the
@@ -300,7 +308,9 @@ def add_jk_fluxes(q, grad, Gj, Gk, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, beta
     cells').  ``cj0``, ``cj1``, ``ck0``, ``ck1``: kind codes of the
     boundary faces (jmin, jmax, kmin, kmax), whose WALL faces take
     :func:`wall_flux`.  ``beta``, ``beta_tau``: as in :func:`face_flux`.
-    Only the i rows < ``rows`` (the others keep their values)."""
+    Only the i rows < ``rows`` (the others keep their values).  ``coeffs``
+    false: the coefficients are neither evaluated nor stored (a residual
+    whose coefficients no sweep uses: the restriction's in a FAS cycle)."""
     nj, nk = res.shape[1], res.shape[2]
     for i in prange(rows):
         I = i + PAD
@@ -314,9 +324,10 @@ def add_jk_fluxes(q, grad, Gj, Gk, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, beta
                 F0, F1, F2, F3, lm = _flux(
                     q, grad, Gj, I, f + PAD, k + PAD, 0, 1, 0,
                     Sj[i, f, k, 0], Sj[i, f, k, 1], Sj[i, f, k, 2], Wj[i, f, k],
-                    beta, beta_tau, nu, omega_k[k], muscl, wall,
+                    beta, beta_tau, nu, omega_k[k], muscl, wall, coeffs,
                 )
-                lam_j[i, f, k] = lm
+                if coeffs:
+                    lam_j[i, f, k] = lm
                 if f > 0:
                     res[i, f - 1, k, 0] += F0
                     res[i, f - 1, k, 1] += F1
@@ -336,9 +347,10 @@ def add_jk_fluxes(q, grad, Gj, Gk, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, beta
                 F0, F1, F2, F3, lm = _flux(
                     q, grad, Gk, I, j + PAD, f + PAD, 0, 0, 1,
                     Sk[i, j, f, 0], Sk[i, j, f, 1], Sk[i, j, f, 2], Wk[i, j, f],
-                    beta, beta_tau, nu, om, muscl, wall,
+                    beta, beta_tau, nu, om, muscl, wall, coeffs,
                 )
-                lam_k[i, j, f] = lm
+                if coeffs:
+                    lam_k[i, j, f] = lm
                 if f > 0:
                     res[i, j, f - 1, 0] += F0
                     res[i, j, f - 1, 1] += F1
@@ -353,12 +365,12 @@ def add_jk_fluxes(q, grad, Gj, Gk, Sj, Wj, Sk, Wk, res, lam_j, lam_k, beta, beta
 
 @kernel(parallel=True)
 def add_i_fluxes(q, grad, Gi, Si, Wi, res, lam_i, beta, beta_tau, nu, omega_k, muscl, ci0, ci1,
-                 rows):
+                 rows, coeffs=True):
     """Add the i-face fluxes to ``res`` (prange over j-slabs) and store the
     faces' LU-SGS coefficients in ``lam_i``; ``beta``, ``beta_tau``,
     ``omega_k``, ``ci0``, ``ci1`` as in :func:`add_jk_fluxes` (for imin,
     imax).  Only the cells of the i rows < ``rows``: the faces 0 … rows,
-    the cells beyond untouched."""
+    the cells beyond untouched.  ``coeffs`` as in :func:`add_jk_fluxes`."""
     ni, nj, nk = res.shape[0], res.shape[1], res.shape[2]
     for j in prange(nj):
         J = j + PAD
@@ -368,9 +380,10 @@ def add_i_fluxes(q, grad, Gi, Si, Wi, res, lam_i, beta, beta_tau, nu, omega_k, m
                 F0, F1, F2, F3, lm = _flux(
                     q, grad, Gi, f + PAD, J, k + PAD, 1, 0, 0,
                     Si[f, j, k, 0], Si[f, j, k, 1], Si[f, j, k, 2], Wi[f, j, k],
-                    beta, beta_tau, nu, omega_k[k], muscl, wall,
+                    beta, beta_tau, nu, omega_k[k], muscl, wall, coeffs,
                 )
-                lam_i[f, j, k] = lm
+                if coeffs:
+                    lam_i[f, j, k] = lm
                 if f > 0:
                     res[f - 1, j, k, 0] += F0
                     res[f - 1, j, k, 1] += F1

@@ -24,7 +24,7 @@ from .flux import PAD
 @kernel(parallel=True)
 def add_sources(q, qn, qnm1, vol, src, has_src, Om, rdt, lam_i, lam_j, lam_k, cfl_inv, beta,
                 res, diag, sq_partial, div_partial, divsq_partial, weight, has_weight,
-                wsq_partial, wdivsq_partial, rows):
+                wsq_partial, wdivsq_partial, rows, coeffs=True):
     """Add the cell sources to ``res`` (in place) and fill the LU-SGS
     diagonal ``diag`` (…, 2: continuity, momentum).
 
@@ -54,6 +54,8 @@ def add_sources(q, qn, qnm1, vol, src, has_src, Om, rdt, lam_i, lam_j, lam_k, cf
         as :func:`weighted_residual_norm`; untouched otherwise.
     rows : only the i rows < ``rows`` (their slabs' partial sums); the
         others keep their values.
+    coeffs : false: ``diag`` is left as it is (a residual whose
+        coefficients no sweep uses; its face coefficients were not made).
     """
     nj, nk = vol.shape[1], vol.shape[2]
     ox, oy, oz = Om[0], Om[1], Om[2]
@@ -88,11 +90,12 @@ def add_sources(q, qn, qnm1, vol, src, has_src, Om, rdt, lam_i, lam_j, lam_k, cf
                 res[i, j, k, 1] = r1
                 res[i, j, k, 2] = r2
                 res[i, j, k, 3] = r3
-                sl = (lam_i[i, j, k] + lam_i[i + 1, j, k] + lam_j[i, j, k] + lam_j[i, j + 1, k]
-                      + lam_k[i, j, k] + lam_k[i, j, k + 1])
-                d0 = (1.0 + cfl_inv) * sl
-                diag[i, j, k, 0] = d0
-                diag[i, j, k, 1] = d0 + 1.5 * v * rdt
+                if coeffs:
+                    sl = (lam_i[i, j, k] + lam_i[i + 1, j, k] + lam_j[i, j, k]
+                          + lam_j[i, j + 1, k] + lam_k[i, j, k] + lam_k[i, j, k + 1])
+                    d0 = (1.0 + cfl_inv) * sl
+                    diag[i, j, k, 0] = d0
+                    diag[i, j, k, 1] = d0 + 1.5 * v * rdt
                 rv = 1.0 / v
                 dv = r0 * rv / beta
                 acc += (dv * dv + (r1 * rv) ** 2 + (r2 * rv) ** 2 + (r3 * rv) ** 2) * v

@@ -1099,14 +1099,16 @@ class FlowSolver:
             om[self._span_k] = st.omega_span
         return om
 
-    def residual(self, rows: int = 0) -> tuple[float, float]:
+    def residual(self, rows: int = 0, coefficients: bool = True) -> tuple[float, float]:
         """Evaluate R* of the current iterate into the work array; returns
         (L2 norm of the residual per unit volume, max|∇·u|, L2 norm of ∇·u).
         The frame state must have been set.  ``rows`` > 0: only the cells of
         the i rows < ``rows`` are evaluated, the others keep their R*, the
         diagonal and their slabs' norms (exact where the iterate has not
         changed since in the rows ≥ ``rows`` − 2: the residual's stencil
-        reaches two cells)."""
+        reaches two cells).  ``coefficients`` false: the sweeps' face
+        coefficients and diagonal are not made (they keep an earlier
+        iterate's), for a residual no sweep follows (the restriction's)."""
         st = self.settings
         rows = rows or self.shape[0]
         self._boundaries_and_gradients(rows)
@@ -1117,16 +1119,17 @@ class FlowSolver:
         om = self._omega_sections()
         bt = st.beta_tau
         kn.add_jk_fluxes(q, g, Gj, Gk, Sj, Wj, Sk, Wk, self._res, lj, lk, st.beta, bt, self.nu,
-                         om, muscl, c[2], c[3], c[4], c[5], rows)
+                         om, muscl, c[2], c[3], c[4], c[5], rows, coefficients)
         kn.add_i_fluxes(q, g, Gi, Si, Wi, self._res, li, st.beta, bt, self.nu, om, muscl,
-                        c[0], c[1], rows)
+                        c[0], c[1], rows, coefficients)
         rdt = 0.0 if self.steady else 1.0 / self.dt
         key = self._test_weight_key()
         w = self._weight(key)[0] if key is not None else self._no_weight
         kn.add_sources(q, self._qn, self._qnm1, self._vol, self._src, self._has_src,
                        self._Om, rdt, li, lj, lk, 1.0 / st.cfl, bt, self._res, self._diag,
                        self._sq_partial, self._div_partial, self._divsq_partial, w,
-                       key is not None, self._wsq_partial, self._wdivsq_partial, rows)
+                       key is not None, self._wsq_partial, self._wdivsq_partial, rows,
+                       coefficients)
         self._fresh_weight = key
         return (math.sqrt(self._sq_partial.sum() / self._vol_total),
                 float(self._div_partial.max()),

@@ -242,7 +242,7 @@ class Multigrid:
                 s.residual()
             s._sweep()
         if st.mg_pre or not fresh:
-            s.residual()
+            s.residual(coefficients=False)  # restricted only: the post sweeps make their own
         c, tr = self.levels[level + 1], self.transfers[level]
         ii, jj, kk = tr.idx
         restrict_mean(s._q, PAD, s._vol, ii, jj, kk, c._vol, c._q, PAD)
