@@ -28,22 +28,39 @@ timing, never an assertion.  Each test is preceded by one warm-up step
 timing: their means over the steps run are printed per test, and with
 ``--reference NAME`` their differences from that test's (the accuracy a
 looser test gives up), with the largest difference of the instantaneous C_V.
+
+Before and after a change, in one run (``--before REF``): every test runs
+a second time with the solver of the git revision REF (its
+``src/flapcfd`` and ``grids``, unpacked into a temporary directory as the
+package ``flapcfd_before``; a test NAME is then ``NAME@REF``), from the
+same flow.  With ``--interleave N`` the tests of a level run side by side,
+each on its own solver, N steps of each in turn, so that the machine's
+drift within the run falls on all of them alike (this VM's speed moves by
+several per cent within a beat); the memory is then that of all the
+solvers together.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib
+import io
 import os
+import re
 import resource
+import subprocess
 import sys
+import tarfile
+import tempfile
 import time
 from pathlib import Path
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 
-from flapcfd.case import load_case
-from flapcfd.solver.run import initial_flow, make_setup
+import flapcfd
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -57,33 +74,108 @@ TESTS = {
 }
 
 
-def bench(setup, state, name: str, settings, steps: int) -> dict:
-    """One test on one level: ``steps`` steps from ``state`` (after one
-    undone warm-up step)."""
-    s = setup.solver
-    cells = int(np.prod(s.shape))
-    s.load_state(state)
-    s.settings = dataclasses.replace(settings, max_subiterations=2)
-    s.step()  # compile or load the cache, warm up
-    s.load_state(state)
-    s.settings = settings
-    n_sub, conv, coef = [], 0, []
-    load0 = os.getloadavg()[0]
-    wall = 0.0
-    for _ in range(steps):
-        t0 = time.perf_counter()
-        info = s.step()
-        wall += time.perf_counter() - t0
-        n_sub.append(info.n_sub)
-        conv += bool(info.converged)
-        coef.append(setup.coefficients(s.t, *s.loads()))  # outside the timing
-    return dict(test=name, cells=cells, steps=steps, spc=setup.steps_per_cycle,
-                sub_mean=float(np.mean(n_sub)), sub_max=int(np.max(n_sub)), conv=conv,
-                s_step=wall / steps, cell_its=cells * sum(n_sub) / wall,
-                beat=wall / steps * setup.steps_per_cycle,
-                peak_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-                load=f"{load0:.1f}–{os.getloadavg()[0]:.1f}", threads=s.threads,
-                coef=np.array(coef))
+BEFORE = "flapcfd_before"
+
+
+def before_package(ref: str, root: Path = ROOT) -> ModuleType:
+    """The ``flapcfd`` package of git revision ``ref``, importable as
+    :data:`BEFORE`: its ``src/flapcfd`` and ``grids`` unpacked into
+    ``$TMPDIR/flapcfd-before-<commit>`` (reused by later runs, so that
+    numba's cache, which keys the kernels by their file's path, keeps them),
+    the package's own name replaced in its imports."""
+    try:
+        sha = subprocess.run(["git", "-C", str(root), "rev-parse", "--verify", ref + "^{commit}"],
+                             check=True, capture_output=True, text=True).stdout.strip()
+        blob = subprocess.run(["git", "-C", str(root), "archive", sha, "src/flapcfd", "grids"],
+                              check=True, capture_output=True).stdout
+    except subprocess.CalledProcessError as e:
+        err = e.stderr if isinstance(e.stderr, str) else e.stderr.decode()
+        raise SystemExit(f"--before {ref}: {err.strip()}") from None
+    tmp = Path(tempfile.gettempdir()) / f"flapcfd-before-{sha[:12]}"
+    pkg = tmp / "src" / BEFORE
+    if not pkg.is_dir():
+        work = Path(tempfile.mkdtemp(prefix=tmp.name + "-", dir=tmp.parent))
+        with tarfile.open(fileobj=io.BytesIO(blob)) as tar:
+            tar.extractall(work, filter="tar")
+        (work / "src" / "flapcfd").rename(work / "src" / BEFORE)
+        name = re.compile(r"\bflapcfd(?=[.\s]|$)", re.M)
+        for f in (work / "src" / BEFORE).rglob("*.py"):
+            f.write_text(name.sub(BEFORE, f.read_text()))
+        try:
+            work.rename(tmp)  # whole, or not at all
+        except OSError:  # another run made it meanwhile
+            pass
+    sys.path.insert(0, str(tmp / "src"))
+    return importlib.import_module(BEFORE)
+
+
+@dataclasses.dataclass
+class Test:
+    """One test on one level: its own solver (``setup``), started from the
+    level's flow, run some steps at a time (:meth:`advance`)."""
+
+    name: str
+    setup: Any
+    settings: Any
+    steps: int
+    state: dict
+    n_sub: list = dataclasses.field(default_factory=list)
+    coef: list = dataclasses.field(default_factory=list)
+    conv: int = 0
+    wall: float = 0.0
+    load0: float = 0.0
+
+    def start(self) -> None:
+        """One undone warm-up step (compile or load the cache), then the
+        level's flow."""
+        s = self.setup.solver
+        s.load_state(self.state)
+        s.settings = dataclasses.replace(self.settings, max_subiterations=2)
+        s.step()
+        s.load_state(self.state)
+        s.settings = self.settings
+        self.load0 = os.getloadavg()[0]
+
+    def advance(self, n: int) -> None:
+        s = self.setup.solver
+        for _ in range(min(n, self.steps - len(self.n_sub))):
+            t0 = time.perf_counter()
+            info = s.step()
+            self.wall += time.perf_counter() - t0
+            self.n_sub.append(info.n_sub)
+            self.conv += bool(info.converged)
+            self.coef.append(self.setup.coefficients(s.t, *s.loads()))  # outside the timing
+
+    @property
+    def done(self) -> bool:
+        return len(self.n_sub) >= self.steps
+
+    def row(self) -> dict:
+        s = self.setup.solver
+        cells = int(np.prod(s.shape))
+        wall, steps = self.wall, self.steps
+        return dict(test=self.name, cells=cells, steps=steps, spc=self.setup.steps_per_cycle,
+                    sub_mean=float(np.mean(self.n_sub)), sub_max=int(np.max(self.n_sub)),
+                    conv=self.conv, s_step=wall / steps, cell_its=cells * sum(self.n_sub) / wall,
+                    beat=wall / steps * self.setup.steps_per_cycle,
+                    peak_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                    load=f"{self.load0:.1f}–{os.getloadavg()[0]:.1f}", threads=s.threads,
+                    coef=np.array(self.coef))
+
+
+def level_setup(pkg: Any, case_path: str, level: str, start: str | None,
+                threads: int) -> tuple[Any, dict, str]:
+    """(setup, flow, where it came from) of ``level`` with package ``pkg``
+    (``flapcfd`` or the :func:`before_package`)."""
+    run = importlib.import_module(pkg.__name__ + ".solver.run")
+    case = importlib.import_module(pkg.__name__ + ".case").load_case(case_path)
+    setup = run.make_setup(case, level, threads=threads)
+    where = "rest (impulsive start)"
+    if start:
+        rec, state, how = run.initial_flow(start, case, level, setup)
+        setup.solver.load_state(state)
+        where = f"{start} (step {rec.steps}{': ' + how if how else ''})"
+    return setup, setup.solver.state(), where
 
 
 def table(rows: list[dict]) -> str:
@@ -118,6 +210,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="a test whose loads the others are compared with: the differences "
                     "of the means of C_V, C_H, C_M over the steps run, and the largest "
                     "difference of the instantaneous C_V")
+    ap.add_argument("--before", metavar="REF",
+                    help="run every test also with the solver of this git revision "
+                    "(as NAME@REF), from the same flow")
+    ap.add_argument("--interleave", type=int, default=0, metavar="N",
+                    help="run a level's tests side by side, each on its own solver, N steps "
+                    "of each in turn (0: one after the other)")
     a = ap.parse_args(argv)
     levels = [x for x in a.levels.split(",") if x] + ["medium"] * a.medium
     starts = dict(x.split("=", 1) for x in a.start)
@@ -126,31 +224,42 @@ def main(argv: list[str] | None = None) -> int:
     unknown = set(steps_for) - set(tests)
     if unknown:
         ap.error(f"--steps-for names no test: {', '.join(sorted(unknown))}")
-    case = load_case(a.case)
+    packages = [("", flapcfd)] + ([(f"@{a.before}", before_package(a.before))] if a.before
+                                  else [])
     rows = []
     for level in levels:
-        setup = make_setup(case, level, threads=a.threads)
-        s = setup.solver
-        if level in starts:
-            rec, state, how = initial_flow(starts[level], case, level, setup)
-            s.load_state(state)
-            where = f"{starts[level]} (step {rec.steps}{': ' + how if how else ''})"
+        runs: list[Test] = []
+        shared: dict[str, tuple[Any, dict]] = {}
+        for tag, pkg in packages:
+            for name, text in tests.items():
+                if a.interleave or tag not in shared:  # one solver per test, or per package
+                    setup, state, where = level_setup(pkg, a.case, level, starts.get(level),
+                                                      a.threads)
+                    shared[tag] = (setup, state)
+                    s = setup.solver
+                    print(f"{level}{tag}: {int(np.prod(s.shape))} cells, from {where}, numba "
+                          f"threads {s.threads}, load average "
+                          f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}", flush=True)
+                setup, state = shared[tag]
+                st = dataclasses.replace(setup.solver.settings, **parse_overrides(text))
+                n = steps_for.get(name, a.steps or setup.steps_per_cycle)
+                runs.append(Test(name + tag, setup, st, n, state))
+        if a.interleave:
+            for t in runs:
+                t.start()
+            while not all(t.done for t in runs):
+                for t in runs:
+                    t.advance(a.interleave)
         else:
-            where = "rest (impulsive start)"
-        state = s.state()
-        steps = a.steps or setup.steps_per_cycle
-        print(f"{level}: {int(np.prod(s.shape))} cells, {steps} steps from {where}, numba "
-              f"threads {s.threads}, load average "
-              f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}", flush=True)
-        base = s.settings
-        for name, text in tests.items():
-            st = dataclasses.replace(base, **parse_overrides(text))
-            n = steps_for.get(name, steps)
-            r = bench(setup, state, name, st, n)
+            for t in runs:
+                t.start()
+                t.advance(t.steps)
+        for t in runs:
+            r = t.row()
             r["level"] = level
             rows.append(r)
-            print(f"  {name}: {r['sub_mean']:.1f} sub-it./step (max {r['sub_max']}), "
-                  f"converged {r['conv']}/{n}, {r['s_step']:.3g} s/step, "
+            print(f"  {r['test']}: {r['sub_mean']:.1f} sub-it./step (max {r['sub_max']}), "
+                  f"converged {r['conv']}/{r['steps']}, {r['s_step']:.3g} s/step, "
                   f"{r['cell_its']:.3g} cell pseudo-it./s, {r['beat']:.0f} s per beat, "
                   f"load {r['load']}", flush=True)
     print()
