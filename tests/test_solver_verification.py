@@ -109,13 +109,13 @@ def _random_wing_solver(oh_grid, motion, seed):
 
 
 def _line_pivots(s, wslot, dblk):
-    """The i-line pivots of ``s``'s current iterate (kernels.iline_factor)."""
+    """The i-line pivots and back-substitution blocks of ``s``'s current
+    iterate (kernels.iline_factor)."""
     ni, nj, nk = s.shape
-    minv = np.zeros((nj, ni, nk, 4, 4))
+    minv, c = np.zeros((nj, ni, nk, 4, 4)), np.zeros((nj, ni, nk, 4, 4))
     kn.iline_factor(s._q, s._diag, wslot, dblk, s._S[0], s._W[0], s._lam[0], s.settings.beta,
-                    minv, np.zeros((nj, nk, 4, 4)), np.zeros((nj, 4, 4)), np.zeros((nj, 4, 4)),
-                    np.zeros((nj, 4, 8)))
-    return minv
+                    minv, c, np.zeros((nj, 4, 4)), np.zeros((nj, 4, 4)), np.zeros((nj, 4, 8)))
+    return minv, c
 
 
 def _model_offdiag(qc, S, w, lam, beta):
@@ -692,12 +692,12 @@ def test_iline_pivots_solve_the_line_systems_exactly(oh_grid, hoverfly_motion):
     kn.wall_block_matrix(s._q, s._diag, *s._lam, *s._S, *s._W, s._slot_cell, s._wf_slot,
                          s._wf_face, s._wf_dn, beta, s.nu, s._dblk)
     ni, nj, nk = s.shape
-    minv = _line_pivots(s, s._wslot, s._dblk)
+    minv, c = _line_pivots(s, s._wslot, s._dblk)
     for rows in (ni, ni - 3):
-        _check_line_solves(s, minv, rows)
+        _check_line_solves(s, minv, c, rows)
 
 
-def _check_line_solves(s, minv, rows):
+def _check_line_solves(s, minv, c, rows):
     beta = s.settings.beta
     ni, nj, nk = s.shape
     P = kn.PAD
@@ -706,7 +706,7 @@ def _check_line_solves(s, minv, rows):
     Sj, Sk = np.zeros_like(s._S[1]), np.zeros_like(s._S[2])
     Wj, Wk = np.zeros_like(s._W[1]), np.zeros_like(s._W[2])
     lj, lk = np.zeros_like(s._lam[1]), np.zeros_like(s._lam[2])
-    kn.iline_sweeps(s._q, s._res, minv, s._sides[0].codes, 0, 0, s._S[0], Sj, Sk, s._W[0],
+    kn.iline_sweeps(s._q, s._res, minv, c, s._sides[0].codes, 0, 0, s._S[0], Sj, Sk, s._W[0],
                     Wj, Wk, s._lam[0], lj, lk, beta, dq, np.zeros((nj, ni, nk, 4)),
                     np.zeros((nj, ni, nk, 4)), 3, rows)
     assert (dq[P + rows:-P, P:-P, P:-P] == 7.0).all()
@@ -738,12 +738,12 @@ def _check_line_solves(s, minv, rows):
     assert checked_wall
 
 
-def _iline_sweep(s, minv, cut, chunks, rows=None):
+def _iline_sweep(s, minv, c, cut, chunks, rows=None):
     """Δq of one kernels.iline_sweeps pass from Δq = 0 (the cut and
     periodic couplings on if ``cut``)."""
     ni, nj, nk = s.shape
     dq = np.zeros_like(s._dq)
-    kn.iline_sweeps(s._q, s._res, minv, s._sides[0].codes, int(cut),
+    kn.iline_sweeps(s._q, s._res, minv, c, s._sides[0].codes, int(cut),
                     s._j_periodic * int(cut), *s._S, *s._W, *s._lam, s.settings.beta, dq,
                     np.zeros((nj, ni, nk, 4)), np.zeros((nj, ni, nk, 4)), chunks, rows or ni)
     return dq
@@ -767,12 +767,12 @@ def test_iline_sweep_is_the_plane_gauss_seidel_with_jacobi_k_coupling(oh_grid, h
     beta = s.settings.beta
     wslot, dblk = s._blocks(invert=False)
     ni, nj, nk = s.shape
-    minv = _line_pivots(s, wslot, dblk)
-    plain = [_iline_sweep(s, minv, False, chunks) for chunks in (1, 3)]
+    minv, c = _line_pivots(s, wslot, dblk)
+    plain = [_iline_sweep(s, minv, c, False, chunks) for chunks in (1, 3)]
     assert np.array_equal(plain[0], plain[1])
     # with the cut mirror and the periodic neighbour the chunks still sweep
     # on their own (both couple lines of the same k)
-    cut = [_iline_sweep(s, minv, True, chunks) for chunks in (1, 2, 5)]
+    cut = [_iline_sweep(s, minv, c, True, chunks) for chunks in (1, 2, 5)]
     codes = s._sides[0].codes
     assert s._j_periodic and (codes == kn.CUT).any()
     assert not np.array_equal(cut[0], plain[0])

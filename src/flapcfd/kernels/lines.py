@@ -13,13 +13,12 @@ block-tridiagonal system in i,
 
 L_i = ½A(q_{i−1}; −S_i, −W_i) − λ_i I, U_i = ½A(q_{i+1}; S_{i+1}, W_{i+1})
 − λ_{i+1} I, solved exactly by the block Thomas algorithm (4×4 blocks,
-Gauss–Jordan inversion of the pivots Minv_i, :func:`iline_factor`, once
-per physical step or every few steps).  The sweeps apply L_i and U_i
-matrix-free at the current iterate (the back substitution Δq_i −=
-Minv_i U_i Δq_{i+1}: no stored C_i = Minv_i U_i, whose 16 doubles a cell
-cost more to read than U_i costs to apply), so between factorisations
-only the pivots are the factorisation's iterate's: the line solve is
-exact at that iterate, an approximation after it.
+Gauss–Jordan inversion of the pivots, :func:`iline_factor`, once per
+physical step or every few sweeps, which also stores C_i = Minv_i U_i;
+the sweeps apply L_i matrix-free at the current iterate and back-substitute
+with the stored C_i, so between factorisations the i coupling of the
+lines is partly the factorisation's iterate's: the line solve is exact at
+that iterate, an approximation after it, as the pivots already were).
 The j and k neighbours enter the right-hand side: a
 symmetric line Gauss–Seidel over the j planes (forward j = 0 … nj − 1,
 then backward, from Δq = 0), the line relaxation of INS3D (Rogers & Kwak)
@@ -91,10 +90,10 @@ def iline_factor(q, diag, wslot, wblk, Si, Wi, lam_i, beta, Minv, C, M, B, W8):
 
         Minv_i = (D_i − L_i C_{i−1})⁻¹,   C_i = Minv_i U_i,
 
-    of every cell into ``Minv`` (nj, ni, nk, 4, 4) (plane-major: a sweep
-    reads a plane's blocks in one run of memory), for :func:`iline_sweeps`.
-    C of one row at a time only, in the work array ``C`` (nj, nk, 4, 4):
-    the sweeps apply U_i themselves.  Work: M, B (nj, 4, 4), W8 (nj, 4, 8)."""
+    of every cell, both (nj, ni, nk, 4, 4) (plane-major: a sweep reads a
+    plane's blocks in one run of memory), for :func:`iline_sweeps` (its
+    back substitution Δq_i −= C_i Δq_{i+1}; C of the last row is not
+    written).  Work: M, B (nj, 4, 4), W8 (nj, 4, 8)."""
     ni, nj, nk = diag.shape[0], diag.shape[1], diag.shape[2]
     for j in prange(nj):
         J = j + PAD
@@ -124,7 +123,7 @@ def iline_factor(q, diag, wslot, wblk, Si, Wi, lam_i, beta, Minv, C, M, B, W8):
                         for c in range(4):
                             acc = Mj[a, c]
                             for m in range(4):
-                                acc -= Bj[a, m] * C[j, k, m, c]  # row i − 1's
+                                acc -= Bj[a, m] * C[j, i - 1, k, m, c]
                             Mj[a, c] = acc
                 _invert4(Mj, Wj8)
                 for a in range(4):
@@ -139,7 +138,7 @@ def iline_factor(q, diag, wslot, wblk, Si, Wi, lam_i, beta, Minv, C, M, B, W8):
                             acc = 0.0
                             for m in range(4):
                                 acc += Mj[a, m] * Bj[m, c]
-                            C[j, k, a, c] = acc
+                            C[j, i, k, a, c] = acc
 
 
 @kernel(inline="always")
@@ -238,7 +237,7 @@ def _backward_terms(q, dq, dqf, Si, Sj, Sk, Wi, Wj, Wk, lam_i, lam_j, lam_k, bet
 
 
 @kernel(inline="always")
-def _chunk_lines(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
+def _chunk_lines(q, res, Minv, C, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
                  lam_i, lam_j, lam_k, beta, dq, dqf, bf, j, fwd, ka, kb, rows):
     """The i lines k = ka … kb − 1 of plane j, rows 0 … rows − 1, solved
     exactly (i outermost, so that the lines' cells are read
@@ -282,24 +281,23 @@ def _chunk_lines(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, W
         I = i + PAD
         for k in range(ka, kb):
             K = k + PAD
-            d0, d1, d2, d3 = _od(q, dq, I + 1, J, K, I + 1, J, K, Si[i + 1, j, k, 0],
-                                 Si[i + 1, j, k, 1], Si[i + 1, j, k, 2], Wi[i + 1, j, k],
-                                 lam_i[i + 1, j, k], beta)  # U_i Δq_{i+1}
+            d0, d1, d2, d3 = dq[I + 1, J, K, 0], dq[I + 1, J, K, 1], dq[I + 1, J, K, 2], \
+                dq[I + 1, J, K, 3]
             for c in range(4):
-                v = dq[I, J, K, c] - (Minv[j, i, k, c, 0] * d0 + Minv[j, i, k, c, 1] * d1
-                                      + Minv[j, i, k, c, 2] * d2 + Minv[j, i, k, c, 3] * d3)
+                v = dq[I, J, K, c] - (C[j, i, k, c, 0] * d0 + C[j, i, k, c, 1] * d1
+                                      + C[j, i, k, c, 2] * d2 + C[j, i, k, c, 3] * d3)
                 dq[I, J, K, c] = v
                 if fwd:
                     dqf[j, i, k, c] = v
 
 
 @kernel(parallel=True)
-def iline_sweeps(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
+def iline_sweeps(q, res, Minv, C, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk, lam_i,
                  lam_j, lam_k, beta, dq, dqf, bf, nchunks, rows):
     """Δq (padded, ghosts must be zero) from one forward and one backward
     line Gauss–Seidel pass over the j planes, the i lines solved exactly
-    (pivots ``Minv`` from :func:`iline_factor`, U_i applied matrix-free in
-    the back substitution), the lines of a plane independent of each other
+    (pivots ``Minv`` and back-substitution blocks ``C`` from
+    :func:`iline_factor`), the lines of a plane independent of each other
     (the k coupling Jacobi: dropped in the forward pass, from the forward
     Δq in the backward one).
 
@@ -321,13 +319,13 @@ def iline_sweeps(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, W
     for ch in prange(nchunks):
         ka, kb = ch * nk // nchunks, (ch + 1) * nk // nchunks
         for j in range(nj):
-            _chunk_lines(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
-                         lam_i, lam_j, lam_k, beta, dq, dqf, bf, j, True, ka, kb, rows)
+            _chunk_lines(q, res, Minv, C, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj,
+                         Wk, lam_i, lam_j, lam_k, beta, dq, dqf, bf, j, True, ka, kb, rows)
     for ch in prange(nchunks):
         ka, kb = ch * nk // nchunks, (ch + 1) * nk // nchunks
         for j in range(nj - 1, -1, -1):
-            _chunk_lines(q, res, Minv, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj, Wk,
-                         lam_i, lam_j, lam_k, beta, dq, dqf, bf, j, False, ka, kb, rows)
+            _chunk_lines(q, res, Minv, C, cut0, cut_implicit, j_periodic, Si, Sj, Sk, Wi, Wj,
+                         Wk, lam_i, lam_j, lam_k, beta, dq, dqf, bf, j, False, ka, kb, rows)
 
 
 @kernel

@@ -821,7 +821,7 @@ class FlowSolver:
         self._nwall_cells = len(cells)
         self._line_work: tuple[Array, ...] | None = None  # made on first i-line sweep
         self._line_minv: Array | None = None
-        self._line_c: Array | None = None  # one row's Minv U (the factorisation's work)
+        self._line_c: Array | None = None  # the lines' back-substitution blocks Minv U
         self._line_age = -1  # sweeps since the line factorisation (−1: none this step)
         self._line_eager = False  # factor the lines at every sweep (early steps from rest)
         self._line_stale = True  # factor the lines at the next step's start whatever the settings
@@ -1204,7 +1204,7 @@ class FlowSolver:
         if self._line_work is None:
             ni, nj, nk = self.shape
             self._line_minv = np.zeros((nj, ni, nk, 4, 4))
-            self._line_c = np.zeros((nj, nk, 4, 4))
+            self._line_c = np.zeros((nj, ni, nk, 4, 4))
             self._line_work = (np.zeros((nj, 4, 4)), np.zeros((nj, 4, 4)), np.zeros((nj, 4, 8)))
             self._line_forward = np.zeros((nj, ni, nk, 4))
             self._line_rhs = np.zeros((nj, ni, nk, 4))
@@ -1217,7 +1217,7 @@ class FlowSolver:
             self._line_age = 0
         self._line_age += 1
         kn.iline_sweeps(self._q, self._res if rhs is None else rhs, self._line_minv,
-                        self._sides[0].codes, int(st.implicit_cut),
+                        self._line_c, self._sides[0].codes, int(st.implicit_cut),
                         self._j_periodic * int(st.implicit_cut), *self._S, *self._W, *self._lam,
                         st.beta_tau, self._dq, self._line_forward, self._line_rhs,
                         numba.get_num_threads(), rows or self.shape[0])
