@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import prange
 
 from ._jit import kernel
 from .codes import CUT, FARFIELD, PERIODIC, WALL
@@ -58,7 +59,7 @@ def _copy(dst, src, G, C, nc):
         dst[G[0], G[1], G[2], c] = src[C[0], C[1], C[2], c]
 
 
-@kernel
+@kernel(parallel=True)
 def fill_ghosts(q, axis, hi, codes, nrm, xf, dval, V, Om, qinf, beta):
     """Fill the two ghost layers of ``q`` on one side (pressure of WALL
     ghosts provisional, set by :func:`wall_pressure`)."""
@@ -66,7 +67,7 @@ def fill_ghosts(q, axis, hi, codes, nrm, xf, dval, V, Om, qinf, beta):
     nmir = q.shape[1] - 2 * PAD
     g1, g2, c1, c2, p1, p2 = _layers(n, hi)
     na, nb = codes.shape
-    for a in range(na):
+    for a in prange(na):
         A = a + PAD
         for b in range(nb):
             B = b + PAD
@@ -109,7 +110,7 @@ def fill_ghosts(q, axis, hi, codes, nrm, xf, dval, V, Om, qinf, beta):
                     q[G2[0], G2[1], G2[2], c] = dval[1, a, b, c]
 
 
-@kernel
+@kernel(parallel=True)
 def fill_ghost_gradients(grad, axis, hi, codes):
     """First ghost layer of the cell gradients: the real cell's gradient for
     PERIODIC and CUT, else the linear extrapolation 2 g₁ − g₂ from the two
@@ -120,7 +121,7 @@ def fill_ghost_gradients(grad, axis, hi, codes):
     nmir = grad.shape[1] - 2 * PAD
     g1, g2, c1, c2, p1, p2 = _layers(n, hi)
     na, nb = codes.shape
-    for a in range(na):
+    for a in prange(na):
         A = a + PAD
         for b in range(nb):
             B = b + PAD
