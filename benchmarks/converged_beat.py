@@ -49,6 +49,7 @@ import io
 import os
 import re
 import resource
+import shutil
 import subprocess
 import sys
 import tarfile
@@ -104,7 +105,7 @@ def before_package(ref: str, root: Path = ROOT) -> ModuleType:
         try:
             work.rename(tmp)  # whole, or not at all
         except OSError:  # another run made it meanwhile
-            pass
+            shutil.rmtree(work, ignore_errors=True)
     sys.path.insert(0, str(tmp / "src"))
     return importlib.import_module(BEFORE)
 
